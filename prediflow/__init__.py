@@ -1,0 +1,3 @@
+"""prediflow: interaction-aware stochastic human motion prediction for human-robot collaboration."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,1 @@
+"""Pure tensor operations (no Lightning, no Hydra, no I/O)."""

@@ -1,0 +1,79 @@
+"""Orthonormal DCT-II over the time axis.
+
+Row k, column i of the (T, T) matrix is ``w_k cos(pi (i + 1/2) k / T)`` with ``w_0 = sqrt(1/T)``
+and ``w_k = sqrt(2/T)`` for ``k > 0`` (identical to ``scipy.fft.dct(type=2, norm="ortho")``).
+Keeping the first L rows gives ``Y = D_L @ X`` with ``X`` of shape (T, D); the inverse of the
+truncated transform is ``X = D_L^T @ Y`` (the matrix is orthonormal, so its inverse is its
+transpose). This is the frequency representation used by TransFusion, SwiftDiff and PrediFlow.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor
+
+
+def dct_matrix(
+    n_frames: int,
+    n_coeffs: int | None = None,
+    dtype: torch.dtype = torch.float32,
+    device: torch.device | str | None = None,
+) -> Tensor:
+    """Build the orthonormal DCT-II matrix (rows = coefficients).
+
+    Args:
+        n_frames: T, the number of frames transformed.
+        n_coeffs: L, the number of low-frequency rows kept (default: all T).
+        dtype: dtype of the result (built in float64, then cast).
+        device: device of the result.
+
+    Returns:
+        (L, T) matrix ``D_L``.
+
+    Raises:
+        ValueError: if ``n_frames < 1`` or ``n_coeffs`` is outside ``[1, n_frames]``.
+    """
+    if n_frames < 1:
+        raise ValueError(f"n_frames must be >= 1, got {n_frames}")
+    n_coeffs = n_frames if n_coeffs is None else n_coeffs
+    if not 1 <= n_coeffs <= n_frames:
+        raise ValueError(f"n_coeffs must be in [1, {n_frames}], got {n_coeffs}")
+    k = torch.arange(n_coeffs, dtype=torch.float64, device=device)[:, None]
+    i = torch.arange(n_frames, dtype=torch.float64, device=device)[None, :]
+    mat = torch.cos(math.pi * (i + 0.5) * k / n_frames) * math.sqrt(2.0 / n_frames)
+    mat[0] = mat[0] / math.sqrt(2.0)
+    return mat.to(dtype)
+
+
+def to_dct(x: Tensor, n_coeffs: int | None = None) -> Tensor:
+    """Transform the time axis of ``x`` to its first ``n_coeffs`` DCT coefficients.
+
+    Args:
+        x: (..., T, D) signal.
+        n_coeffs: L coefficients kept (default: all T).
+
+    Returns:
+        (..., L, D) coefficients, same dtype and device as ``x``.
+    """
+    if x.dim() < 2:
+        raise ValueError(f"to_dct expects (..., T, D), got shape {tuple(x.shape)}")
+    mat = dct_matrix(x.shape[-2], n_coeffs, dtype=x.dtype, device=x.device)  # (L, T)
+    return torch.matmul(mat, x)  # (..., L, D)
+
+
+def from_dct(y: Tensor, n_frames: int) -> Tensor:
+    """Inverse of :func:`to_dct`: reconstruct ``n_frames`` frames from L coefficients.
+
+    Args:
+        y: (..., L, D) coefficients.
+        n_frames: T frames of the reconstructed signal (``T >= L``).
+
+    Returns:
+        (..., T, D) low-pass reconstruction.
+    """
+    if y.dim() < 2:
+        raise ValueError(f"from_dct expects (..., L, D), got shape {tuple(y.shape)}")
+    mat = dct_matrix(n_frames, y.shape[-2], dtype=y.dtype, device=y.device)  # (L, T)
+    return torch.matmul(mat.transpose(0, 1), y)  # (..., T, D)
