@@ -1,0 +1,28 @@
+# Real human-human handovers (../shared/data/dynamic_handover_h2h; research-only, never shipped).
+# Receiver = predicted human (ZED BODY_34), giver's upper body = the partner stream in the robot
+# slot. Recorded at 30 Hz and upsampled to 60 Hz: label results "upsampled".
+_target_: prediflow.data.datamodule.HRCDataModule
+_recursive_: false
+name: handover
+source:
+  _target_: prediflow.data.sources.read_handover
+  root: ${oc.env:PREDIFLOW_HANDOVER,../shared/data/dynamic_handover_h2h}
+  fps: ${..fps}
+  split_fractions: [0.7, 0.15, 0.15]
+  seed: 0
+cache_dir: ${paths.cache_dir}/data
+fps: 60.0
+obs_seconds: 0.5
+pred_seconds: 2.0
+n_dct: 20
+n_joints: 34
+n_keypoints: 24
+stride_seconds: 0.25
+samples_per_epoch: 20000
+batch_size: 64
+eval_batch_size: 64
+num_workers: 0
+mm_threshold: 0.2
+augment: {p_rotate: 0.5, p_mirror_x: 0.5, p_mirror_y: 0.5}
+max_eval_windows: null
+seed: ${seed}

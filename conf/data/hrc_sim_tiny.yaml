@@ -1,0 +1,13 @@
+# A few short simulated trials, for tests and smoke runs (seconds to generate).
+defaults:
+  - hrc_sim
+  - _self_
+name: hrc_sim_tiny
+source:
+  n_trials: 6
+  trial_seconds: 40.0
+  split: [4, 1, 1]
+  n_subjects: 3
+samples_per_epoch: 256
+batch_size: 32
+max_eval_windows: 32

@@ -1,0 +1,17 @@
+# Evaluate a trained refiner checkpoint: full metrics + inference timing.
+#   python evaluate.py ckpt=path/to/refiner.ckpt
+defaults:
+  - _self_
+  - paths: default
+  - hydra: default
+
+task_name: evaluate
+seed: 0
+ckpt: ???
+# Override the evaluation protocol stored in the checkpoint (null: keep it).
+n: null
+m: null
+agg: null
+n_steps: null
+max_eval_windows: null
+splits: [val, test]

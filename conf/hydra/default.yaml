@@ -1,0 +1,11 @@
+# Microsecond-resolution run dirs so parallel launches never collide (STYLE.md §8).
+run:
+  dir: outputs/${task_name}/${now:%Y-%m-%d_%H-%M-%S-%f}
+sweep:
+  dir: multirun/${task_name}/${now:%Y-%m-%d_%H-%M-%S-%f}
+  subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+job:
+  chdir: false
+  config:
+    override_dirname:
+      exclude_keys: [hydra.sweep.dir, hydra.run.dir, paths.cache_dir, logger, trainer.accelerator]

@@ -1,0 +1,2 @@
+# No experiment logger (metrics.json is still written).
+{}

@@ -1,0 +1,20 @@
+# TransFusion (Tian et al. 2024): SE-Transformer diffusion in DCT space, 100-step DDIM with mask
+# completion. Anchor sizes for the 30 -> 120 frame (AMASS) setting: 13 layers, latent 512.
+name: transfusion
+ckpt: auto
+net:
+  _target_: prediflow.models.predictors.transfusion.TransFusion
+  latent: ${size.transfusion.latent}
+  depth: ${size.transfusion.depth}
+  n_heads: 8
+  ff_dim: ${size.transfusion.ff_dim}
+  dropout: 0.2
+  noise_steps: 1000
+  ddim_steps: ${size.transfusion.ddim_steps}
+  p_uncond: 0.2
+train:
+  mode: data
+  max_epochs: ${size.transfusion.max_epochs}
+  lr: 3.0e-4
+  warmup_frac: 0.01
+  ema_decay: 0.995

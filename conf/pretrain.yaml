@@ -1,0 +1,36 @@
+# Train (or distil) a predictor of the zoo and evaluate it.
+#   python pretrain.py predictor=transfusion
+#   python pretrain.py predictor=swiftdiff            # distils the TransFusion teacher (auto)
+defaults:
+  - _self_
+  - data: hrc_sim
+  - predictor: swiftdiff
+  - trainer: default
+  - logger: default
+  - callbacks: default
+  - paths: default
+  - hydra: default
+  - size: paper
+  - experiment: null
+  - hparams_search: null
+
+task_name: pretrain
+seed: 0
+# train: fit then evaluate; eval: evaluate predictor.ckpt only.
+mode: train
+robot_cond: false
+agg: mean
+ckpt_path: null
+refiner: null
+
+eval:
+  n: 50
+  m: 1
+  val_n: 10
+  val_m: 1
+  horizons: [0.5, 1.0, 1.5, 2.0]
+  penetration_radius: 0.05
+  shrink_grid: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+  timing_warmup: 5
+  timing_runs: 20
+  splits: [val, test]

@@ -1,0 +1,3 @@
+# No refiner: the frozen predictor alone (the SwiftDiff row of the tables).
+name: none
+net: null

@@ -1,0 +1,51 @@
+# Train a refiner on top of a frozen predictor, then evaluate it (DESIGN.md §5).
+#   python train.py                                   # flow refiner, robot_cond=true, hrc_sim
+#   python train.py -m refiner=flow,det,gcn robot_cond=true,false
+defaults:
+  - _self_
+  - data: hrc_sim
+  - predictor: swiftdiff
+  - refiner: flow
+  - trainer: default
+  - logger: default
+  - callbacks: default
+  - paths: default
+  - hydra: default
+  - size: paper
+  - experiment: null
+  - hparams_search: null
+
+task_name: train
+seed: 0
+# Condition the refiner on the observed robot (or partner) motion. Every refiner honours it.
+robot_cond: true
+# Residual aggregation at inference: mean (the paper's default) or all.
+agg: mean
+# Resume an interrupted run from this Lightning checkpoint (e.g. <run>/checkpoints/last.ckpt).
+ckpt_path: null
+
+optim:
+  lr: 2.5e-4
+  weight_decay: 0.0
+  # Linear warm-up over this fraction of all steps, then cosine annealing (paper: 100/1000 epochs).
+  warmup_frac: 0.1
+  # EMA of the refiner weights used for evaluation (null: off).
+  ema_decay: null
+  # Training batches used to estimate alpha (the residual scale) before training.
+  alpha_batches: 8
+
+eval:
+  # N coarse predictions per observation and M residuals per coarse prediction (paper: 50, 10).
+  n: 50
+  m: 10
+  # Smaller N, M for the per-epoch validation logged during training.
+  val_n: 10
+  val_m: 2
+  horizons: [0.5, 1.0, 1.5, 2.0]
+  penetration_radius: 0.05
+  # Shrinkage factors tried on the validation split for the "shrunk toward the mean" baseline.
+  shrink_grid: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+  # Inference-time protocol: 1 observation -> n predictions, warm-up, mean over runs.
+  timing_warmup: 5
+  timing_runs: 20
+  splits: [val, test]

@@ -1,0 +1,176 @@
+"""Full evaluation of a :class:`~prediflow.pipeline.PrediFlow` on a split, plus honest baselines.
+
+For every window of the split it draws N coarse predictions and refines them (M residuals each),
+then scores with :class:`~prediflow.metrics.accumulator.MotionMetrics`:
+
+- ``model``: the refined samples (S = N or N·M);
+- ``predictor``: the raw N coarse samples (the predictor alone);
+- ``sample_mean``: the mean of the N coarse samples used as one prediction;
+- ``shrink@λ``: the coarse samples shrunk toward their mean, ``x̄ + λ (x − x̄)``, for each λ of a
+  grid; the caller tunes λ on the validation split (averaging residuals contracts samples too,
+  so a refiner's gain on median/worst errors must be shown beyond what shrinkage buys).
+
+Also reported: the residual spread of a stochastic refiner (std over its M residuals relative to
+the norm of their mean) and inference time (1 observation -> N predictions, warm-up, mean of runs).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from prediflow.metrics.accumulator import MotionMetrics
+from prediflow.metrics.timing import time_inference
+from prediflow.pipeline import PrediFlow
+
+log = logging.getLogger(__name__)
+
+
+def _metrics(dm: Any, fps: float, horizons: Sequence[float], radius: float, links: Any) -> MotionMetrics:
+    return MotionMetrics(
+        fps=fps,
+        horizons_s=tuple(horizons),
+        robot_links=links,
+        penetration_radius=radius,
+        group_names=list(dm.event_names) if dm.event_names is not None else None,
+    )
+
+
+def _floats(d: dict[str, Any]) -> dict[str, float]:
+    return {k: float(v) for k, v in d.items()}
+
+
+@torch.inference_mode()
+def evaluate_split(
+    model: PrediFlow,
+    dm: Any,
+    split: str,
+    n: int,
+    m: int,
+    agg: str,
+    horizons: Sequence[float] = (0.5, 1.0, 1.5, 2.0),
+    penetration_radius: float = 0.05,
+    robot_links: list[tuple[int, int]] | None = None,
+    shrink_grid: Sequence[float] = (),
+    seed: int = 0,
+    batch_size: int = 8,
+    progress: bool = True,
+) -> dict[str, dict[str, float]]:
+    """Score the model and the baselines on every (kept) window of ``split``.
+
+    Args:
+        model: the pipeline (eval mode is set here).
+        dm: a set-up :class:`~prediflow.data.datamodule.HRCDataModule`.
+        split: ``val`` or ``test``.
+        n, m, agg: N coarse predictions, M residuals, aggregation.
+        robot_links: robot link segments for the penetration rate (``None``: not computed).
+        shrink_grid: shrinkage factors λ to score.
+        seed: seed of the sampling noise (the same for every run, so runs are comparable).
+        batch_size: windows per forward pass.
+
+    Returns:
+        ``{"model": {...}, "predictor": {...}, "sample_mean": {...}, "shrink@λ": {...}, ...}``.
+    """
+    model.eval()
+    device = next(model.parameters()).device
+    ds = dm.eval_dataset(split)
+    mm_index = dm.multimodal(split)
+    futures = dm.future(split)  # (W, T_p, J, 3)
+    groups = dm.groups(split)
+    fps, t_obs = dm.fps, dm.spec.t_obs
+    use_robot = robot_links is not None and ds.with_robot
+    names = ["model", "predictor", "sample_mean", *[f"shrink@{lam:g}" for lam in shrink_grid]]
+    if model.refiner is None:
+        names.remove("model")
+    meters = {k: _metrics(dm, fps, horizons, penetration_radius, robot_links if use_robot else None)
+              for k in names}
+    gen = torch.Generator(device=device).manual_seed(seed)
+    spread_num, spread_den = 0.0, 0.0
+    columns = (TextColumn(f"eval {split}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+               TimeElapsedColumn())
+    with Progress(*columns, disable=not progress, transient=True) as bar:
+        task = bar.add_task(split, total=len(ds))
+        for lo in range(0, len(ds), batch_size):
+            idx = list(range(lo, min(lo + batch_size, len(ds))))
+            items = [ds[i] for i in idx]
+            human = torch.stack([it["human"] for it in items]).to(device)  # (B, T, J, 3)
+            robot = torch.stack([it["robot"] for it in items]).to(device) if ds.with_robot else None
+            J = human.shape[2]
+            gt = human[:, t_obs:]  # (B, T_p, J, 3)
+            mm_gt = [futures[torch.as_tensor(mm_index[i])].to(device) for i in idx]
+            rob_fut = robot[:, t_obs:] if use_robot else None
+            grp = None if groups is None else [groups[i] for i in idx]
+            y_init, y = model.sample_dct(human, robot, n, m, agg, generator=gen)
+            x_init = model.decode_future(y_init, J)  # (B, N, T_p, J, 3)
+            upd = {"gt": gt, "mm_gt": mm_gt, "robot_future": rob_fut, "groups": grp}
+            if model.refiner is not None:
+                meters["model"].update(model.decode_future(y, J), **upd)
+            meters["predictor"].update(x_init, **upd)
+            mean = x_init.mean(dim=1, keepdim=True)  # (B, 1, T_p, J, 3)
+            meters["sample_mean"].update(mean, **upd)
+            for lam in shrink_grid:
+                meters[f"shrink@{lam:g}"].update(mean + lam * (x_init - mean), **upd)
+            refine_residuals = getattr(model.refiner, "refine_residuals", None)
+            if refine_residuals is not None and m > 1 and lo < 8 * batch_size:
+                cond_h, cond_r = model.conditions(human, robot)
+                res = refine_residuals(y_init, cond_h, cond_r, m=m, generator=gen)  # (B,N,M,L,D)
+                centre = res.mean(dim=2, keepdim=True)
+                spread_num += (res - centre).pow(2).sum(dim=(-2, -1)).mean(dim=2).sqrt().sum().item()
+                spread_den += centre.pow(2).sum(dim=(-2, -1)).sqrt().sum().item()
+            bar.advance(task, len(idx))
+    out = {k: _floats(v.compute()) for k, v in meters.items()}
+    if spread_den > 0 and "model" in out:
+        out["model"]["residual_spread"] = spread_num / spread_den
+    return out
+
+
+def choose_shrink(val: dict[str, dict[str, float]], key: str = "ade_median") -> float:
+    """The shrinkage factor λ with the lowest ``key`` on the validation results."""
+    cands = {float(k.split("@", 1)[1]): v[key] for k, v in val.items() if k.startswith("shrink@")}
+    if not cands:
+        raise ValueError("no shrink@λ results to choose from")
+    return min(cands, key=cands.get)
+
+
+@torch.inference_mode()
+def time_pipeline(
+    model: PrediFlow,
+    human: torch.Tensor,
+    robot: torch.Tensor | None,
+    n: int,
+    m: int,
+    agg: str,
+    n_warmup: int = 5,
+    n_runs: int = 20,
+) -> dict[str, Any]:
+    """Inference time of predictor, refiner and both for 1 observation -> N predictions.
+
+    Args:
+        human: (1, T_o, J, 3) one observation; robot: (1, T_o, K, 3) or ``None``.
+
+    Returns:
+        ``{"predictor_s", "refiner_s" (if any), "total_s", "device", ...}`` in seconds (means).
+    """
+    model.eval()
+    device = next(model.parameters()).device
+    human = human.to(device)
+    robot = None if robot is None else robot.to(device)
+    cond_h, cond_r = model.conditions(human, robot)
+    pred = time_inference(lambda: model.predictor.sample(cond_h, n), device, n_warmup, n_runs)
+    out: dict[str, Any] = {"predictor_s": pred["mean_s"], "device": pred["device"], "n": n, "m": m}
+    if model.refiner is not None:
+        y_init = model.predictor.sample(cond_h, n)
+        ref = time_inference(
+            lambda: model.refiner.refine(y_init, cond_h, cond_r, m=m, agg=agg), device, n_warmup,
+            n_runs,
+        )
+        out["refiner_s"] = ref["mean_s"]
+    total = time_inference(lambda: model.predict(human, robot, n=n, m=m, agg=agg), device,
+                           n_warmup, n_runs)
+    out["total_s"] = total["mean_s"]
+    out["total_std_s"] = total["std_s"]
+    return out

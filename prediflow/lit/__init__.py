@@ -1,0 +1,1 @@
+"""LightningModules wrapping the frozen predictor and the refiners."""

@@ -1,0 +1,86 @@
+"""``PredictorModule``: train any predictor of the zoo (or one distillation stage).
+
+The trainee only needs ``loss(x_full (B, T, 3J)) -> scalar``: the diffusion ε-loss of TransFusion
+and HumanMAC, SwiftDiff's direct loss, a :class:`~prediflow.models.predictors.distill.Distiller`
+stage, or DLow's VAE / mapping losses. An EMA copy of the weights (the anchors use 0.995) is what
+gets evaluated and saved.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import lightning as L
+import torch
+from torch import Tensor, nn
+from torch.optim.lr_scheduler import LambdaLR
+
+from prediflow.lit.schedule import warmup_cosine
+from prediflow.pipeline import flatten_poses
+
+
+class PredictorModule(L.LightningModule):
+    """Fit ``trainee.loss`` with AdamW, warm-up + cosine and optional EMA.
+
+    Args:
+        trainee: module with ``loss(x_full)``; its trainable parameters are optimised.
+        lr, weight_decay, warmup_frac: optimiser and schedule.
+        ema_decay: EMA decay of ``ema_target`` (``None``: off).
+        ema_target: the sub-module whose EMA is kept (default: ``trainee``), e.g. the student of a
+            distiller.
+        hparams: resolved config saved into checkpoints.
+    """
+
+    def __init__(
+        self,
+        trainee: nn.Module,
+        lr: float = 3e-4,
+        weight_decay: float = 0.0,
+        warmup_frac: float = 0.05,
+        ema_decay: float | None = 0.995,
+        ema_target: nn.Module | None = None,
+        hparams: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__()
+        self.trainee = trainee
+        self.target = ema_target if ema_target is not None else trainee
+        self.lr, self.weight_decay, self.warmup_frac = lr, weight_decay, warmup_frac
+        self.ema_decay = ema_decay
+        self.ema = copy.deepcopy(self.target).requires_grad_(False) if ema_decay else None
+        self.save_hyperparameters({"cfg": hparams or {}}, ignore=["trainee", "ema_target"])
+
+    def trained(self) -> nn.Module:
+        """The weights to keep: the EMA copy if enabled, else the target itself."""
+        return self.ema if self.ema is not None else self.target
+
+    def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
+        loss = self.trainee.loss(flatten_poses(batch["human"]))
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"non-finite predictor loss at step {self.global_step}")
+        self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True,
+                 batch_size=batch["human"].shape[0])
+        return loss
+
+    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+        if self.ema is None:
+            return
+        with torch.no_grad():
+            for e, p in zip(self.ema.parameters(), self.target.parameters(), strict=True):
+                e.lerp_(p, 1.0 - self.ema_decay)
+            for e, b in zip(self.ema.buffers(), self.target.buffers(), strict=True):
+                e.copy_(b)
+
+    def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
+        gen = torch.Generator(device=self.device).manual_seed(batch_idx)
+        loss = self.trainee.loss(flatten_poses(batch["human"]), generator=gen)
+        self.log("val/loss", loss, prog_bar=True, batch_size=batch["human"].shape[0])
+
+    def configure_optimizers(self) -> dict[str, Any]:
+        params = [p for p in self.trainee.parameters() if p.requires_grad]
+        opt = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
+        total = max(int(self.trainer.estimated_stepping_batches), 1)
+        warm = int(math.ceil(self.warmup_frac * total))
+        sched = LambdaLR(opt, lambda s: warmup_cosine(s, total, warm))
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

@@ -1,0 +1,154 @@
+"""``RefinerModule``: train one refiner on top of a frozen predictor (Algorithm 1)."""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+from typing import Any
+
+import lightning as L
+import torch
+from torch import Tensor, nn
+from torch.optim.lr_scheduler import LambdaLR
+
+from prediflow.flow.path import estimate_alpha
+from prediflow.lit.schedule import warmup_cosine
+from prediflow.metrics.accumulator import MotionMetrics
+from prediflow.pipeline import PrediFlow, flatten_poses
+
+log = logging.getLogger(__name__)
+
+
+class RefinerModule(L.LightningModule):
+    """Frozen predictor + trainable refiner.
+
+    Each training window gets one fresh coarse prediction (under no-grad) and the refiner's loss
+    on its residual. α (the residual scale) is estimated on training residuals before the first
+    step and stored in the refiner's state (so in every checkpoint).
+
+    Args:
+        model: the pipeline (its predictor must be wrapped in ``FrozenPredictor``).
+        lr, weight_decay, warmup_frac: AdamW and the warm-up + cosine schedule.
+        ema_decay: EMA of the refiner weights used for validation/test (``None``: off).
+        alpha_batches: training batches used for α.
+        val_n, val_m, agg: sampling for the per-epoch validation metrics.
+        fps, horizons: for horizon errors in validation.
+        hparams: the resolved run config, saved into checkpoints.
+    """
+
+    def __init__(
+        self,
+        model: PrediFlow,
+        lr: float = 2.5e-4,
+        weight_decay: float = 0.0,
+        warmup_frac: float = 0.1,
+        ema_decay: float | None = None,
+        alpha_batches: int = 8,
+        val_n: int = 10,
+        val_m: int = 2,
+        agg: str = "mean",
+        fps: float = 60.0,
+        horizons: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0),
+        hparams: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__()
+        if model.refiner is None:
+            raise ValueError("RefinerModule needs a refiner (refiner=none has nothing to train)")
+        self.model = model
+        self.lr, self.weight_decay, self.warmup_frac = lr, weight_decay, warmup_frac
+        self.ema_decay = ema_decay
+        self.alpha_batches = alpha_batches
+        self.val_n, self.val_m, self.agg = val_n, val_m, agg
+        self.ema: nn.Module | None = copy.deepcopy(model.refiner) if ema_decay else None
+        if self.ema is not None:
+            self.ema.requires_grad_(False)
+        self.val_metrics = MotionMetrics(fps=fps, horizons_s=tuple(horizons))
+        self.save_hyperparameters({"cfg": hparams or {}}, ignore=["model"])
+
+    # ------------------------------------------------------------------ helpers
+    def _features(self, batch: dict[str, Tensor]) -> dict[str, Tensor | None]:
+        human = batch["human"]  # (B, T, J, 3)
+        y = self.model.encode(flatten_poses(human))  # (B, L, 3J)
+        cond_h, cond_r = self.model.conditions(human, batch.get("robot"))
+        return {"y": y, "cond_h": cond_h, "cond_r": cond_r}
+
+    def _coarse(self, cond_h: Tensor) -> Tensor:
+        with torch.no_grad():
+            return self.model.predictor.sample(cond_h, 1)[:, 0]  # (B, L, 3J)
+
+    def eval_model(self) -> PrediFlow:
+        """The pipeline with the EMA refiner if EMA is on (used for validation, test, export)."""
+        if self.ema is None:
+            return self.model
+        return PrediFlow(self.model.predictor, self.ema, self.model.t_obs, self.model.t_pred,
+                         self.model.n_coeffs, self.model.robot_cond)
+
+    # ------------------------------------------------------------------ α estimation
+    def on_fit_start(self) -> None:
+        refiner = self.model.refiner
+        alpha = getattr(refiner, "alpha", None)
+        if alpha is None or not torch.isnan(alpha).any():
+            return  # no α, or already set (resumed run)
+        dm = self.trainer.datamodule
+        loader = torch.utils.data.DataLoader(dm.train_dataset(epoch=-1), batch_size=dm.batch_size)
+        residuals = []
+        for i, batch in enumerate(loader):
+            if i >= self.alpha_batches:
+                break
+            batch = {k: v.to(self.device) if isinstance(v, Tensor) else v for k, v in batch.items()}
+            f = self._features(batch)
+            residuals.append(f["y"] - self._coarse(f["cond_h"]))
+        value = estimate_alpha(torch.cat(residuals))
+        refiner.set_alpha(value)
+        if self.ema is not None:
+            self.ema.load_state_dict(refiner.state_dict())
+        log.info("alpha = %.4f (residual std %.4f m)", value, 1.0 / value)
+        for lg in self.loggers:
+            lg.log_metrics({"alpha": value}, step=0)
+
+    # ------------------------------------------------------------------ training
+    def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
+        f = self._features(batch)
+        loss = self.model.refiner.loss(f["y"], self._coarse(f["cond_h"]), f["cond_h"], f["cond_r"])
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"non-finite training loss {loss.item()} at step {self.global_step}")
+        self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True,
+                 batch_size=f["y"].shape[0])
+        return loss
+
+    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+        if self.ema is None:
+            return
+        decay = self.ema_decay
+        with torch.no_grad():
+            for e, p in zip(self.ema.parameters(), self.model.refiner.parameters(), strict=True):
+                e.lerp_(p, 1.0 - decay)
+            for e, b in zip(self.ema.buffers(), self.model.refiner.buffers(), strict=True):
+                e.copy_(b)
+
+    def configure_optimizers(self) -> dict[str, Any]:
+        params = [p for p in self.model.refiner.parameters() if p.requires_grad]
+        opt = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
+        total = max(int(self.trainer.estimated_stepping_batches), 1)
+        warm = int(math.ceil(self.warmup_frac * total))
+        sched = LambdaLR(opt, lambda s: warmup_cosine(s, total, warm))
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    # ------------------------------------------------------------------ validation
+    def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
+        model = self.eval_model()
+        human = batch["human"]
+        J = human.shape[2]
+        _, y = model.sample_dct(human, batch.get("robot"), self.val_n, self.val_m, self.agg)
+        pred = model.decode_future(y, J)  # (B, S, T_p, J, 3)
+        self.val_metrics.update(pred, human[:, model.t_obs :])
+
+    def on_validation_epoch_end(self) -> None:
+        values = self.val_metrics.compute()
+        self.val_metrics.reset()
+        for key in ("ade_best", "ade_median", "ade_worst", "fde_best", "fde_median", "fde_worst"):
+            if key in values:
+                self.log(f"val/{key}", values[key], prog_bar=key == "ade_median")
+        if "ade_best" in values:
+            self.log("val/ade", values["ade_best"])

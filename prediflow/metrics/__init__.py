@@ -1,0 +1,29 @@
+"""The frozen evaluation protocol: displacement, diversity, penetration, accumulator, timing.
+
+Conventions are documented in :mod:`prediflow.metrics.displacement`.
+"""
+
+from prediflow.metrics.accumulator import MotionMetrics
+from prediflow.metrics.displacement import (
+    evaluate_samples,
+    frame_distances,
+    horizon_errors,
+    horizon_key,
+    per_window_metrics,
+)
+from prediflow.metrics.diversity import apd
+from prediflow.metrics.penetration import penetration_rate, point_segment_distance
+from prediflow.metrics.timing import time_inference
+
+__all__ = [
+    "MotionMetrics",
+    "apd",
+    "evaluate_samples",
+    "frame_distances",
+    "horizon_errors",
+    "horizon_key",
+    "penetration_rate",
+    "per_window_metrics",
+    "point_segment_distance",
+    "time_inference",
+]

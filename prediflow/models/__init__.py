@@ -1,0 +1,1 @@
+"""Neural networks: shared building blocks (``nn``), coarse predictors and refiners."""

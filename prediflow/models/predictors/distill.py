@@ -1,0 +1,163 @@
+"""SwiftDiff's two-stage distillation and a direct data loss, as pure loss functions.
+
+SwiftDiff distils TransFusion (100-step DDIM) into a one-step TransFusion of the same
+architecture, then into the MLP student (ANCHORS.md §1.1). **The distillation target and loss
+are not public** (only inference code was released, ANCHORS.md §1.5); what follows is inferred
+from the inference code and the paper's description:
+
+* stage 1, ``one_step_teacher_loss``: the same start noise ``x_T`` goes through the multi-step
+  teacher's DDIM sampler (with mask completion, no gradients) and through the one-step formula
+  of the one-step teacher; the MSE between the two in DCT space is minimised;
+* stage 2, ``student_loss``: the same ``x_T`` goes through the frozen one-step teacher and the
+  student; the student's one-step x0 is regressed onto the teacher's, again MSE in DCT space.
+
+One-step estimates are compared *before* mask completion (``complete=False``): completion is a
+fixed linear map of the sample plus fresh noise, so comparing raw estimates removes that noise
+from the loss; the student then also learns to reproduce the history. Because the estimate is
+``(x_T - sqrt(1 - ah*) eps) / sqrt(ah*)``, the loss on x0 is the eps loss scaled by
+``1 / ah* ~ 1270`` at t* = 981; choose the learning rate accordingly.
+
+Models are duck-typed: a one-step model has ``sample_one_step(cond, n, generator, x_T, complete)``
+(:class:`TransFusion`, :class:`SwiftDiff`), a multi-step teacher has
+``sample_ddim(cond, n, generator, x_T)`` (:class:`TransFusion`). A :class:`FrozenPredictor`
+teacher is unwrapped. Teachers should be in eval mode (dropout); :class:`Distiller` ensures it.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from prediflow.models.predictors.base import FrozenPredictor
+
+
+def _unwrap(model: nn.Module) -> nn.Module:
+    return getattr(model, "predictor", model)  # FrozenPredictor -> the wrapped predictor
+
+
+def _start_noise(cond: Tensor, generator: torch.Generator | None) -> Tensor:
+    B, L, D = cond.shape
+    return torch.randn(
+        (B, 1, L, D), generator=generator, device=cond.device, dtype=cond.dtype
+    )  # (B, 1, L, D)
+
+
+def one_step_teacher_loss(
+    student_teacher: nn.Module,
+    multi_step_teacher: nn.Module,
+    cond: Tensor,
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    """Stage 1: one-step x0 of ``student_teacher`` vs the multi-step DDIM sample, same ``x_T``.
+
+    Args:
+        student_teacher: the one-step TransFusion being trained.
+        multi_step_teacher: the trained multi-step TransFusion (frozen; no gradients).
+        cond: (B, L, D) DCT of the padded observation.
+        generator: optional RNG for the start noise and the teacher's completion noise.
+
+    Returns:
+        Scalar MSE in DCT space.
+    """
+    x_T = _start_noise(cond, generator)
+    with torch.no_grad():
+        target = _unwrap(multi_step_teacher).sample_ddim(cond, 1, generator, x_T)  # (B,1,L,D)
+    pred = student_teacher.sample_one_step(cond, 1, generator, x_T, complete=False)
+    return F.mse_loss(pred, target)
+
+
+def student_loss(
+    student: nn.Module,
+    one_step_teacher: nn.Module,
+    cond: Tensor,
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    """Stage 2: the student's one-step x0 vs the one-step teacher's, from the same ``x_T``.
+
+    Args:
+        student: the SwiftDiff MLP being trained.
+        one_step_teacher: the trained one-step TransFusion (frozen; no gradients).
+        cond: (B, L, D) DCT of the padded observation.
+        generator: optional RNG for the start noise.
+
+    Returns:
+        Scalar MSE in DCT space.
+    """
+    x_T = _start_noise(cond, generator)
+    with torch.no_grad():
+        target = _unwrap(one_step_teacher).sample_one_step(cond, 1, None, x_T, complete=False)
+    pred = student.sample_one_step(cond, 1, None, x_T, complete=False)
+    return F.mse_loss(pred, target)
+
+
+def direct_loss(
+    model: nn.Module,
+    x0: Tensor,
+    cond: Tensor,
+    mode: str = "x0",
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    """Train a one-step model on data, without a teacher.
+
+    * ``"x0"``: regress the one-step estimate from pure noise ``x_T`` onto the data,
+      ``|| one_step(x_T, cond) - x0 ||^2``;
+    * ``"eps"``: the epsilon loss at the single timestep t*, ``|| eps(x_t*, cond) - eps ||^2``
+      with ``x_t* = q_sample(x0, t*, eps)``.
+
+    Both converge to (a function of) the conditional mean ``E[x0 | cond]``: one-step regression
+    cannot represent the multimodal distribution the distilled teacher maps ``x_T`` to, so
+    samples vary little with ``x_T``. Use it as a deterministic baseline or a warm start.
+
+    Args:
+        model: one-step model with ``net``, ``diffusion``, ``t_star`` and ``sample_one_step``.
+        x0: (B, L, D) clean DCT coefficients of the full window.
+        cond: (B, L, D) DCT of the padded observation.
+        mode: ``"x0"`` or ``"eps"``.
+        generator: optional RNG.
+
+    Returns:
+        Scalar MSE.
+    """
+    if mode == "x0":
+        pred = model.sample_one_step(cond, 1, generator, complete=False)[:, 0]  # (B, L, D)
+        return F.mse_loss(pred, x0)
+    if mode == "eps":
+        noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
+        x_t = model.diffusion.q_sample(x0, model.t_star, noise)
+        t = torch.full((x0.shape[0],), model.t_star, device=x0.device, dtype=torch.long)
+        return F.mse_loss(model.net(x_t, t, cond, None), noise)
+    raise ValueError(f"mode must be 'x0' or 'eps', got {mode!r}")
+
+
+class Distiller(nn.Module):
+    """Training wrapper with the predictors' ``loss(x_full)`` interface for one distillation stage.
+
+    ``stage="one_step_teacher"`` uses :func:`one_step_teacher_loss`, ``stage="student"``
+    :func:`student_loss`. The teacher is wrapped in a :class:`FrozenPredictor` (eval mode, no
+    gradients). Save ``distiller.student`` after training; the wrapper's own state dict also
+    holds the teacher.
+
+    Args:
+        student: the model being trained (a one-step TransFusion or a SwiftDiff).
+        teacher: the trained teacher (multi-step TransFusion for stage 1, one-step for stage 2).
+        stage: ``"one_step_teacher"`` or ``"student"``.
+    """
+
+    def __init__(self, student: nn.Module, teacher: nn.Module, stage: str = "student") -> None:
+        super().__init__()
+        if stage not in {"one_step_teacher", "student"}:
+            raise ValueError(f"stage must be 'one_step_teacher' or 'student', got {stage!r}")
+        self.student = student
+        self.teacher = teacher if isinstance(teacher, FrozenPredictor) else FrozenPredictor(teacher)
+        self.stage = stage
+
+    def loss(self, x_full: Tensor, generator: torch.Generator | None = None) -> Tensor:
+        """Distillation loss on the condition of the windows ``x_full`` (B, T, D)."""
+        _, cond = self.student.split_window(x_full)
+        fn = one_step_teacher_loss if self.stage == "one_step_teacher" else student_loss
+        return fn(self.student, self.teacher, cond, generator)
+
+    def sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
+        """The student's ``sample``; (B, L, D) -> (B, N, L, D)."""
+        return self.student.sample(cond, n, generator)

@@ -1,0 +1,19 @@
+"""Refiners: map coarse DCT predictions to refined ones (see docs/CONTRACTS.md)."""
+
+from prediflow.models.refiners.base import (
+    InteractionSETransformerNet,
+    Refiner,
+    RegressionRefiner,
+)
+from prediflow.models.refiners.deterministic import DeterministicRefiner
+from prediflow.models.refiners.flow import FlowRefiner
+from prediflow.models.refiners.gcn import GCNRefiner
+
+__all__ = [
+    "DeterministicRefiner",
+    "FlowRefiner",
+    "GCNRefiner",
+    "InteractionSETransformerNet",
+    "Refiner",
+    "RegressionRefiner",
+]

@@ -1,0 +1,333 @@
+"""Shared refiner plumbing and the interaction-aware SE-Transformer network.
+
+Every refiner maps coarse predictions ``Y_init`` (DCT coefficients of the full window) to refined
+ones ``Y_init + dY`` with residuals ``dY``. They share:
+
+* a persistent scalar buffer ``alpha`` (saved in the ``state_dict``, hence in checkpoints), set
+  once with :meth:`Refiner.set_alpha` from :func:`prediflow.flow.estimate_alpha` on training
+  residuals; every network works with ``alpha * dY``, which has unit variance on the training set;
+* input validation, including the robot condition rule: ``cond_r`` is required iff the refiner was
+  built with ``robot_dim``;
+* :meth:`Refiner.refine`, which draws every residual in one batched forward pass under
+  ``torch.inference_mode`` and aggregates them (``agg="mean"`` or ``"all"``).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+
+import torch
+from torch import Tensor, nn
+
+from prediflow.models.nn import SETransformer, TimestepEmbedding
+
+AGGREGATIONS = ("mean", "all")
+
+
+class InteractionSETransformerNet(nn.Module):
+    """PrediFlow's refiner network (paper Fig. 2b/c): SE-Transformer with condition tokens + AdaLN.
+
+    Tokens (B, L + 2, latent)::
+
+        [Embed(Flat(cond_h)) + E_t(t), Embed(Flat(y_init)) + E_t(t), Embed(y_tok_1..L)] + P
+
+    with ``Embed(Flat(.))`` a Linear(L D -> latent), ``Embed(y_tok_l)`` a Linear(D -> latent) per
+    DCT coefficient, ``E_t`` the flow-time embedding (omitted when ``use_time=False``) and ``P`` a
+    learned positional embedding. The robot condition ``C_r = MLP(Flat(cond_r))`` (Linear(L Dr ->
+    latent), SiLU, Linear) modulates every block through AdaLN-Zero. A zero-initialised
+    Linear(latent -> D) maps the last L tokens to the output, so the network outputs 0 at init.
+
+    Args:
+        n_coeffs: L, DCT coefficients per sequence.
+        dim: D = 3J, human coordinates.
+        robot_dim: Dr = 3K robot coordinates, or None for no robot conditioning (plain blocks).
+        latent: token size.
+        depth: number of SE-Transformer blocks (odd).
+        n_heads: attention heads.
+        ff_dim: FFN hidden size.
+        dropout: dropout probability.
+        se_reduction: SE reduction ratio.
+        t_scale: multiplier of ``t in [0, 1]`` in the time embedding (flow_matching #17).
+        use_time: whether the network takes a time input (False for the deterministic refiner).
+    """
+
+    def __init__(
+        self,
+        n_coeffs: int,
+        dim: int,
+        robot_dim: int | None,
+        latent: int = 512,
+        depth: int = 7,
+        n_heads: int = 8,
+        ff_dim: int = 1024,
+        dropout: float = 0.2,
+        se_reduction: int = 4,
+        t_scale: float = 1000.0,
+        use_time: bool = True,
+    ) -> None:
+        super().__init__()
+        self.n_coeffs, self.dim, self.robot_dim = n_coeffs, dim, robot_dim
+        self.use_time = use_time
+        self.coeff_embed = nn.Linear(dim, latent)
+        self.hist_embed = nn.Linear(n_coeffs * dim, latent)
+        self.init_embed = nn.Linear(n_coeffs * dim, latent)
+        self.time_embed = TimestepEmbedding(latent, t_scale) if use_time else None
+        self.robot_embed = None
+        if robot_dim is not None:
+            self.robot_embed = nn.Sequential(
+                nn.Linear(n_coeffs * robot_dim, latent), nn.SiLU(), nn.Linear(latent, latent)
+            )
+        self.pos_embed = nn.Parameter(torch.empty(n_coeffs + 2, latent))
+        self.transformer = SETransformer(
+            n_coeffs + 2,
+            latent,
+            depth,
+            n_heads,
+            ff_dim,
+            dropout,
+            se_reduction,
+            cond_dim=None if robot_dim is None else latent,
+        )
+        self.head = nn.Linear(latent, dim)
+        self.initialize_weights()
+
+    def initialize_weights(self) -> None:
+        """N(0, 1) positional embedding (TransFusion); zero output head so the output starts at 0."""
+        nn.init.normal_(self.pos_embed)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    def forward(
+        self,
+        y_tok: Tensor,
+        y_init: Tensor,
+        cond_h: Tensor,
+        cond_r: Tensor | None = None,
+        t: Tensor | None = None,
+    ) -> Tensor:
+        """Predict a (B, L, D) output (a velocity or a scaled residual).
+
+        Args:
+            y_tok: (B, L, D) per-coefficient input tokens (noisy residual ``Y_t``, or ``y_init``).
+            y_init: (B, L, D) coarse prediction.
+            cond_h: (B, L, D) DCT of the padded human observation.
+            cond_r: (B, L, Dr) DCT of the padded robot observation, iff built with ``robot_dim``.
+            t: (B,) flow times, iff built with ``use_time``.
+
+        Returns:
+            (B, L, D) output for the L coefficient tokens.
+        """
+        B = y_tok.shape[0]
+        c_h = self.hist_embed(cond_h.reshape(B, -1))  # (B, latent)
+        c_init = self.init_embed(y_init.reshape(B, -1))  # (B, latent)
+        if self.time_embed is not None:
+            if t is None:
+                raise ValueError("this network needs a time input t (B,)")
+            emb_t = self.time_embed(t)  # (B, latent)
+            c_h, c_init = c_h + emb_t, c_init + emb_t
+        elif t is not None:
+            raise ValueError("this network was built with use_time=False")
+        tokens = torch.cat([c_h[:, None], c_init[:, None], self.coeff_embed(y_tok)], dim=1)
+        tokens = tokens + self.pos_embed[None]  # (B, L + 2, latent)
+        c_r = None if self.robot_embed is None else self.robot_embed(cond_r.reshape(B, -1))
+        out = self.transformer(tokens, c_r)  # (B, L + 2, latent)
+        return self.head(out[:, 2:])  # (B, L, D)
+
+
+class Refiner(nn.Module, ABC):
+    """Base class of all refiners: alpha buffer, validation and the batched ``refine`` path.
+
+    Subclasses implement :meth:`_loss` and :meth:`_sample_residuals`.
+
+    Args:
+        n_coeffs: L, DCT coefficients per sequence.
+        dim: D = 3J, human coordinates.
+        robot_dim: Dr = 3K robot coordinates, or None for a refiner without robot conditioning.
+    """
+
+    def __init__(self, n_coeffs: int, dim: int, robot_dim: int | None) -> None:
+        super().__init__()
+        if robot_dim is not None and robot_dim < 1:
+            raise ValueError(f"robot_dim must be positive or None, got {robot_dim}")
+        self.n_coeffs, self.dim, self.robot_dim = n_coeffs, dim, robot_dim
+        # NaN means "never set"; persistent so that alpha travels with the checkpoint.
+        self.register_buffer("alpha", torch.tensor(float("nan")))
+
+    # ----------------------------------------------------------------------------- alpha
+    def set_alpha(self, value: float) -> None:
+        """Set the residual scale ``alpha`` (usually ``estimate_alpha(train residuals)``).
+
+        Raises:
+            ValueError: if ``value`` is not a finite positive number.
+        """
+        value = float(value)
+        if not math.isfinite(value) or value <= 0:
+            raise ValueError(f"alpha must be finite and positive, got {value}")
+        self.alpha.fill_(value)
+
+    def _checked_alpha(self) -> Tensor:
+        if not torch.isfinite(self.alpha):
+            raise RuntimeError(
+                f"{type(self).__name__}.alpha was never set: call set_alpha(estimate_alpha("
+                "train_residuals)) before training (or load a checkpoint that has it)"
+            )
+        return self.alpha
+
+    # ------------------------------------------------------------------------ validation
+    def _check_conditions(self, cond_h: Tensor, cond_r: Tensor | None) -> None:
+        L, D, Dr = self.n_coeffs, self.dim, self.robot_dim
+        if cond_h.dim() != 3 or cond_h.shape[1:] != (L, D):
+            raise ValueError(f"cond_h must be (B, {L}, {D}), got {tuple(cond_h.shape)}")
+        if Dr is None and cond_r is not None:
+            raise ValueError("cond_r was given but this refiner has robot_dim=None")
+        if Dr is not None:
+            if cond_r is None:
+                raise ValueError(f"this refiner has robot_dim={Dr} and needs cond_r (B, {L}, {Dr})")
+            if cond_r.shape != (cond_h.shape[0], L, Dr):
+                raise ValueError(
+                    f"cond_r must be ({cond_h.shape[0]}, {L}, {Dr}), got {tuple(cond_r.shape)}"
+                )
+
+    def _check_y(self, name: str, y: Tensor, lead: tuple[int, ...]) -> None:
+        want = (*lead, self.n_coeffs, self.dim)
+        if tuple(y.shape) != want:
+            raise ValueError(f"{name} must have shape {want}, got {tuple(y.shape)}")
+
+    # ---------------------------------------------------------------------- public API
+    def loss(
+        self, y: Tensor, y_init: Tensor, cond_h: Tensor, cond_r: Tensor | None = None
+    ) -> Tensor:
+        """Training loss for one coarse prediction per window.
+
+        Args:
+            y: (B, L, D) ground-truth DCT coefficients.
+            y_init: (B, L, D) coarse prediction.
+            cond_h: (B, L, D) DCT of the padded human observation.
+            cond_r: (B, L, Dr) DCT of the padded robot observation, iff ``robot_dim`` is set.
+
+        Returns:
+            Scalar loss.
+
+        Raises:
+            ValueError: on bad shapes or a missing/extra robot condition.
+            RuntimeError: if ``alpha`` was never set.
+        """
+        self._check_conditions(cond_h, cond_r)
+        self._check_y("y", y, (cond_h.shape[0],))
+        self._check_y("y_init", y_init, (cond_h.shape[0],))
+        return self._loss(y, y_init, cond_h, cond_r, self._checked_alpha())
+
+    def refine_residuals(
+        self,
+        y_init: Tensor,
+        cond_h: Tensor,
+        cond_r: Tensor | None,
+        m: int,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        """Draw the (unscaled) residuals of every coarse prediction, in one batched pass.
+
+        Args:
+            y_init: (B, N, L, D) coarse predictions.
+            cond_h: (B, L, D) human condition.
+            cond_r: (B, L, Dr) robot condition or None.
+            m: M residuals per coarse prediction (``>= 1``).
+            generator: optional RNG for the source noise (on ``y_init``'s device).
+
+        Returns:
+            (B, N, M', L, D) residuals ``dY`` with ``M' = M`` for stochastic refiners and 1 for
+            deterministic ones.
+        """
+        if not isinstance(m, int) or m < 1:
+            raise ValueError(f"m must be an int >= 1, got {m!r}")
+        self._check_conditions(cond_h, cond_r)
+        if y_init.dim() != 4:
+            raise ValueError(f"y_init must be (B, N, L, D), got {tuple(y_init.shape)}")
+        B, N = y_init.shape[:2]
+        self._check_y("y_init", y_init, (cond_h.shape[0], N))
+        alpha = self._checked_alpha()
+        with torch.inference_mode():
+            flat = y_init.reshape(B * N, self.n_coeffs, self.dim)  # (B N, L, D)
+            h = cond_h.repeat_interleave(N, dim=0)  # (B N, L, D)
+            r = None if cond_r is None else cond_r.repeat_interleave(N, dim=0)  # (B N, L, Dr)
+            res = self._sample_residuals(flat, h, r, m, alpha, generator)  # (B N, M', L, D)
+            return res.reshape(B, N, *res.shape[1:])  # (B, N, M', L, D)
+
+    def refine(
+        self,
+        y_init: Tensor,
+        cond_h: Tensor,
+        cond_r: Tensor | None,
+        m: int,
+        agg: str = "mean",
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        """Refine N coarse predictions per window (paper Algorithm 2).
+
+        Call ``eval()`` first so that dropout (and BatchNorm in the GCN) are in inference mode.
+
+        Args:
+            y_init: (B, N, L, D) coarse predictions.
+            cond_h: (B, L, D) human condition.
+            cond_r: (B, L, Dr) robot condition or None.
+            m: M residuals per coarse prediction (``>= 1``).
+            agg: ``"mean"`` adds the mean of the M residuals (S = N); ``"all"`` adds each one
+                (S = N M' where M' = M for stochastic refiners, 1 for deterministic ones).
+            generator: optional RNG for the source noise.
+
+        Returns:
+            (B, S, L, D) refined DCT coefficients.
+
+        Raises:
+            ValueError: for ``m < 1``, an unknown ``agg``, bad shapes or robot-condition misuse.
+        """
+        if agg not in AGGREGATIONS:
+            raise ValueError(f"agg must be one of {AGGREGATIONS}, got {agg!r}")
+        res = self.refine_residuals(y_init, cond_h, cond_r, m, generator)  # (B, N, M', L, D)
+        with torch.inference_mode():
+            if agg == "mean":
+                return y_init + res.mean(dim=2)  # (B, N, L, D)
+            B, N, M = res.shape[:3]
+            out = y_init[:, :, None] + res  # (B, N, M', L, D)
+            return out.reshape(B, N * M, self.n_coeffs, self.dim)  # (B, N M', L, D)
+
+    # ------------------------------------------------------------------ subclass hooks
+    @abstractmethod
+    def _loss(
+        self, y: Tensor, y_init: Tensor, cond_h: Tensor, cond_r: Tensor | None, alpha: Tensor
+    ) -> Tensor:
+        """Compute the scalar training loss on validated (B, L, D) inputs."""
+
+    @abstractmethod
+    def _sample_residuals(
+        self,
+        y_init: Tensor,
+        cond_h: Tensor,
+        cond_r: Tensor | None,
+        m: int,
+        alpha: Tensor,
+        generator: torch.Generator | None,
+    ) -> Tensor:
+        """Map (B', L, D) inputs (B' = B N) to (B', M', L, D) unscaled residuals."""
+
+
+class RegressionRefiner(Refiner):
+    """A deterministic refiner regressing the scaled residual: ``loss = mean (f(.) - alpha dY)^2``.
+
+    ``refine`` returns ``y_init + f(.) / alpha`` once per coarse prediction: M is ignored (only
+    validated) and ``agg="all"`` also gives S = N samples.
+    """
+
+    @abstractmethod
+    def predict_scaled_residual(
+        self, y_init: Tensor, cond_h: Tensor, cond_r: Tensor | None
+    ) -> Tensor:
+        """Predict ``alpha dY`` (B, L, D) from (B, L, D) inputs."""
+
+    def _loss(self, y, y_init, cond_h, cond_r, alpha):
+        target = alpha * (y - y_init)  # (B, L, D)
+        return (self.predict_scaled_residual(y_init, cond_h, cond_r) - target).pow(2).mean()
+
+    def _sample_residuals(self, y_init, cond_h, cond_r, m, alpha, generator):
+        return (self.predict_scaled_residual(y_init, cond_h, cond_r) / alpha)[:, None]

@@ -1,0 +1,105 @@
+"""PrediFlow's refiner: residual flow matching with an interaction-aware SE-Transformer."""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from prediflow.flow import flow_matching_loss, integrate, sample_path
+from prediflow.flow.solver import METHODS
+from prediflow.models.refiners.base import InteractionSETransformerNet, Refiner
+
+
+class FlowRefiner(Refiner):
+    """Stochastic residual refiner trained by flow matching (paper Sec. III-B/C, Algorithms 1-2).
+
+    * Source and convention: ``x_0 = Y_0 ~ N(0, I)`` is pure Gaussian noise of shape (L, D) (not
+      the draft plus noise); ``t = 0`` is the source and ``t = 1`` the data (flow_matching
+      convention).
+    * Data: the scaled residual ``x_1 = alpha dY`` with ``dY = Y - Y_init``. ``alpha`` is the
+      persistent buffer ``self.alpha`` (in the ``state_dict``, hence in every checkpoint), set
+      with :meth:`set_alpha` to ``1 / std`` of training residuals (``estimate_alpha``) so that
+      ``alpha dY`` has unit variance. ``loss`` raises if it was never set.
+    * Loss (Eqs. 5-6): ``Y_t = t alpha dY + (1 - t) Y_0``, ``t ~ U[0, 1]``,
+      ``L = mean ||u_theta(Y_t, C_init, C_h, C_r, t) - (alpha dY - Y_0)||^2``.
+    * Sampling: integrate ``dY_t/dt = u_theta`` from ``t = 0`` to 1 with ``n_steps`` fixed steps
+      of ``solver`` (default one Euler step, the paper's ``dY_hat = (Y_0 + u_theta(Y_0, 0)) /
+      alpha``), then ``dY_hat = Y_1 / alpha``. All B N M draws go through one batched pass.
+    * Known limitation of one step: at the optimum ``u*(x, c, 0) = E[x_1 - x_0 | x_0 = x, c] =
+      E[alpha dY | c] - x`` because ``x_0`` is independent of ``(x_1, c)``, so one Euler step
+      returns ``Y_0 + u*(Y_0, c, 0) = E[alpha dY | c]`` for every ``Y_0``: the one-step refiner
+      collapses toward a conditional-mean regressor and its M residuals lose their spread (what
+      spread remains is approximation error). ``n_steps > 1`` follows the curved marginal flow
+      and restores stochasticity.
+
+    At initialisation the output head is zero, so ``u = 0``, ``Y_1 = Y_0`` for any solver and the
+    residuals are ``Y_0 / alpha`` (pure scaled noise).
+
+    Args:
+        n_coeffs: L, DCT coefficients.
+        dim: D = 3J human coordinates.
+        robot_dim: Dr = 3K robot coordinates, or None ("Stochastic Refiner", no robot AdaLN).
+        latent: token size (paper 512).
+        depth: SE-Transformer blocks, odd (paper 7).
+        n_heads: attention heads.
+        ff_dim: FFN hidden size.
+        dropout: dropout probability.
+        se_reduction: SE reduction ratio.
+        n_steps: ODE steps at inference, in [1, 1000] (paper 1).
+        solver: ``"euler"`` or ``"midpoint"``.
+        t_scale: time multiplier of the sinusoidal embedding (``t in [0, 1]``).
+    """
+
+    def __init__(
+        self,
+        n_coeffs: int,
+        dim: int,
+        robot_dim: int | None = None,
+        latent: int = 512,
+        depth: int = 7,
+        n_heads: int = 8,
+        ff_dim: int = 1024,
+        dropout: float = 0.2,
+        se_reduction: int = 4,
+        n_steps: int = 1,
+        solver: str = "euler",
+        t_scale: float = 1000.0,
+    ) -> None:
+        super().__init__(n_coeffs, dim, robot_dim)
+        if not isinstance(n_steps, int) or not 1 <= n_steps <= 1000:
+            raise ValueError(f"n_steps must be an int in [1, 1000], got {n_steps!r}")
+        if solver not in METHODS:
+            raise ValueError(f"solver must be one of {METHODS}, got {solver!r}")
+        self.n_steps, self.solver = n_steps, solver
+        self.net = InteractionSETransformerNet(
+            n_coeffs, dim, robot_dim, latent, depth, n_heads, ff_dim, dropout, se_reduction,
+            t_scale, use_time=True,
+        )
+
+    def velocity(
+        self, y_t: Tensor, t: Tensor, y_init: Tensor, cond_h: Tensor, cond_r: Tensor | None
+    ) -> Tensor:
+        """Evaluate ``u_theta(Y_t, C_init, C_h, C_r, t)``: (B, L, D) from (B, L, D) and t (B,)."""
+        return self.net(y_t, y_init, cond_h, cond_r, t)
+
+    def _loss(self, y, y_init, cond_h, cond_r, alpha):
+        x1 = alpha * (y - y_init)  # (B, L, D) scaled residual, the "data"
+        x0 = torch.randn_like(x1)  # (B, L, D) source noise
+        t = torch.rand(x1.shape[0], dtype=x1.dtype, device=x1.device)  # (B,)
+        path = sample_path(x1, x0, t)
+        return flow_matching_loss(self.velocity(path.x_t, t, y_init, cond_h, cond_r),
+                                  path.target_velocity)
+
+    def _sample_residuals(self, y_init, cond_h, cond_r, m, alpha, generator):
+        Bn, L, D = y_init.shape
+        # Row order (b n, m): the M draws of one coarse prediction are contiguous.
+        y_rep = y_init.repeat_interleave(m, dim=0)  # (B N M, L, D)
+        h_rep = cond_h.repeat_interleave(m, dim=0)  # (B N M, L, D)
+        r_rep = None if cond_r is None else cond_r.repeat_interleave(m, dim=0)  # (B N M, L, Dr)
+        x0 = torch.randn(
+            Bn * m, L, D, generator=generator, dtype=y_init.dtype, device=y_init.device
+        )  # (B N M, L, D)
+        x1 = integrate(
+            lambda x, t: self.velocity(x, t, y_rep, h_rep, r_rep), x0, self.n_steps, self.solver
+        )
+        return (x1 / alpha).reshape(Bn, m, L, D)  # (B N, M, L, D)

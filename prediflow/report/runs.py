@@ -1,0 +1,262 @@
+"""Load finished run directories and aggregate seeds.
+
+Every finished training or evaluation job writes one ``metrics.json`` (schema in
+``docs/report.md``). :func:`load_runs` finds them recursively under a multirun directory, and
+:func:`group_runs` merges the seeds of one configuration into a :class:`RunGroup` whose numbers
+are mean ± sample standard deviation (``ddof=1``) over seeds.
+
+Metric values are addressed by flat keys ``<section>/<name>``: ``test/ade_best``,
+``val/fde_median``, ``baselines/predictor/ade_best``, ``timing/total_s``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+METRICS_FILE = "metrics.json"
+REQUIRED_SECTIONS = ("test", "config")
+
+PREDICTOR_NAMES = {
+    "swiftdiff": "SwiftDiff",
+    "transfusion": "TransFusion",
+    "humanmac": "HumanMAC",
+    "dlow": "DLow",
+}
+# (refiner, robot_cond) -> the paper's name for the refiner.
+REFINER_NAMES = {
+    ("flow", True): "PrediFlow",
+    ("flow", False): "Stoch. Refiner",
+    ("det", True): "Det. Interaction-aware Refiner",
+    ("det", False): "Det. Refiner",
+    ("gcn", True): "GCN Refiner (robot)",
+    ("gcn", False): "GCN Refiner",
+}
+# Config keys that differ between seeds of one experiment and so do not split groups.
+SEED_KEYS = ("seed",)
+
+
+class MetricsFileError(ValueError):
+    """A ``metrics.json`` that cannot be read or lacks a required section."""
+
+
+@dataclass(frozen=True)
+class Run:
+    """One finished job.
+
+    Attributes:
+        path: the run directory (the folder holding ``metrics.json``).
+        config: the ``config`` block (refiner, robot_cond, agg, predictor, seed, n, m, n_steps).
+        metrics: the whole parsed ``metrics.json``.
+    """
+
+    path: Path
+    config: dict[str, Any]
+    metrics: dict[str, Any]
+
+    @property
+    def name(self) -> str:
+        """Readable row name, e.g. ``SwiftDiff + PrediFlow``."""
+        return run_name(self.config)
+
+    def flat(self) -> dict[str, float]:
+        """All numeric values under flat ``section/name`` keys (``config`` excluded)."""
+        return flatten_numeric({k: v for k, v in self.metrics.items() if k != "config"})
+
+
+@dataclass(frozen=True)
+class Stat:
+    """Mean and sample standard deviation of one number over ``n`` seeds (std 0 for one seed)."""
+
+    mean: float
+    std: float = 0.0
+    n: int = 1
+
+
+@dataclass
+class RunGroup:
+    """All seeds of one configuration.
+
+    Attributes:
+        name: readable, unique row name.
+        config: the shared config (seed keys removed).
+        runs: the member runs.
+        stats: flat key -> :class:`Stat` over the runs that report the key.
+    """
+
+    name: str
+    config: dict[str, Any]
+    runs: list[Run]
+    stats: dict[str, Stat] = field(default_factory=dict)
+
+    @property
+    def seeds(self) -> list[Any]:
+        """The seeds of the member runs (``None`` where a run has none)."""
+        return [r.config.get("seed") for r in self.runs]
+
+    def get(self, key: str) -> Stat | None:
+        """The aggregate of ``key`` (e.g. ``test/ade_best``), or None if no run reports it."""
+        return self.stats.get(key)
+
+    def has_prefix(self, prefix: str) -> bool:
+        """Whether any key starts with ``prefix`` (e.g. ``baselines/predictor/``)."""
+        return any(k.startswith(prefix) for k in self.stats)
+
+
+def predictor_name(config: Mapping[str, Any]) -> str:
+    """Display name of the run's predictor (``swiftdiff`` -> ``SwiftDiff``)."""
+    key = str(config.get("predictor", "predictor"))
+    return PREDICTOR_NAMES.get(key.lower(), key)
+
+
+def refiner_name(config: Mapping[str, Any]) -> str | None:
+    """Paper name of the run's refiner, or None for a predictor-only run."""
+    refiner = config.get("refiner") or "none"
+    refiner = str(refiner).lower()
+    if refiner == "none":
+        return None
+    robot = bool(config.get("robot_cond", False))
+    return REFINER_NAMES.get(
+        (refiner, robot), f"{refiner} refiner" + (" (robot)" if robot else "")
+    )
+
+
+def run_name(config: Mapping[str, Any]) -> str:
+    """Readable row name: ``SwiftDiff``, ``SwiftDiff + PrediFlow``, ``... (agg=all)``."""
+    ref = refiner_name(config)
+    name = predictor_name(config) if ref is None else f"{predictor_name(config)} + {ref}"
+    # Mean aggregation is the paper's default; only the other strategy is spelled out.
+    if ref is not None and str(config.get("agg", "mean")) != "mean":
+        name += f" (agg={config['agg']})"
+    return name
+
+
+def flatten_numeric(d: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
+    """Flatten nested dicts to ``a/b/c`` keys, keeping finite-or-NaN ints and floats only."""
+    out: dict[str, float] = {}
+    for key, value in d.items():
+        flat_key = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten_numeric(value, prefix=f"{flat_key}/"))
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[flat_key] = float(value)
+    return out
+
+
+def read_run(path: Path) -> Run:
+    """Parse one ``metrics.json``.
+
+    Args:
+        path: the ``metrics.json`` file.
+
+    Returns:
+        The :class:`Run` of its directory.
+
+    Raises:
+        MetricsFileError: if the file is not valid JSON, not an object, or lacks ``test`` or
+            ``config``; the message names the file.
+    """
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise MetricsFileError(f"cannot read {path}: {err}") from err
+    if not isinstance(data, dict):
+        raise MetricsFileError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    missing = [s for s in REQUIRED_SECTIONS if not isinstance(data.get(s), dict)]
+    if missing:
+        raise MetricsFileError(
+            f"{path}: missing section(s) {missing} (is the run unfinished?); "
+            "use skip_unfinished=True / --skip-unfinished to ignore it"
+        )
+    return Run(path=path.parent, config=dict(data["config"]), metrics=data)
+
+
+def load_runs(root: str | Path, skip_unfinished: bool = False) -> list[Run]:
+    """Find and parse every ``metrics.json`` under ``root`` (recursively, sorted by path).
+
+    Args:
+        root: a multirun directory, a single run directory, or a ``metrics.json`` file.
+        skip_unfinished: log a warning and skip unreadable or partial files instead of raising.
+
+    Returns:
+        The runs found (possibly empty).
+
+    Raises:
+        FileNotFoundError: if ``root`` does not exist.
+        MetricsFileError: on an unreadable or partial file, unless ``skip_unfinished``.
+    """
+    root = Path(root)
+    if not root.exists():
+        raise FileNotFoundError(f"no such run directory: {root}")
+    files = [root] if root.is_file() else sorted(root.rglob(METRICS_FILE))
+    runs = []
+    for f in files:
+        try:
+            runs.append(read_run(f))
+        except MetricsFileError as err:
+            if not skip_unfinished:
+                raise
+            log.warning("skipping %s", err)
+    return runs
+
+
+def _stat(values: list[float]) -> Stat:
+    n = len(values)
+    mean = sum(values) / n
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
+    return Stat(mean, std, n)
+
+
+def _config_key(config: Mapping[str, Any]) -> str:
+    return json.dumps(
+        {k: v for k, v in config.items() if k not in SEED_KEYS}, sort_keys=True, default=str
+    )
+
+
+def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
+    """Merge runs whose configs differ only in the seed; aggregate every numeric key.
+
+    Row names are made unique: groups sharing a name get the differing config values appended,
+    e.g. ``SwiftDiff + PrediFlow (n_steps=4)``.
+
+    Args:
+        runs: parsed runs.
+
+    Returns:
+        One :class:`RunGroup` per distinct config, in first-seen order.
+    """
+    by_key: dict[str, list[Run]] = {}
+    for run in runs:
+        by_key.setdefault(_config_key(run.config), []).append(run)
+    groups = []
+    for members in by_key.values():
+        flats = [r.flat() for r in members]
+        keys = dict.fromkeys(k for f in flats for k in f)  # ordered union
+        stats = {k: _stat([f[k] for f in flats if k in f]) for k in keys}
+        config = {k: v for k, v in members[0].config.items() if k not in SEED_KEYS}
+        groups.append(RunGroup(run_name(config), config, members, stats))
+    _disambiguate(groups)
+    return groups
+
+
+def _disambiguate(groups: list[RunGroup]) -> None:
+    by_name: dict[str, list[RunGroup]] = {}
+    for g in groups:
+        by_name.setdefault(g.name, []).append(g)
+    for same in by_name.values():
+        if len(same) < 2:
+            continue
+        keys = sorted({k for g in same for k in g.config})
+        differing = [
+            k for k in keys if len({json.dumps(g.config.get(k), default=str) for g in same}) > 1
+        ]
+        for g in same:
+            tag = ", ".join(f"{k}={g.config.get(k)}" for k in differing)
+            g.name = f"{g.name} ({tag})"

@@ -1,0 +1,630 @@
+"""The paper's tables from run groups, rendered as Markdown, LaTeX (booktabs) or CSV.
+
+Tables (see ``docs/report.md``):
+
+- ``improvement`` (Table I): the predictor, the chosen refiner (flow + robot + mean by default)
+  and the percentage of improvement ``(pred - ref) / pred * 100`` per metric and B/M/W.
+- ``comparison`` (Table II): every predictor and refiner with its inference time, plus the
+  predictor-only baselines "sample mean" and "shrunk toward mean" when runs report them.
+- ``aggregation`` (Table III): mean vs all residual aggregation for the flow refiner.
+- ``events``: median ADE / FDE per event type (``<split>/group/<event>/<metric>`` keys).
+- ``horizon``: B/M/W error at each horizon (``<split>/<metric>_<h>s_<best|median|worst>`` keys).
+
+A table whose runs are missing becomes an :class:`Omitted` entry (one line in the output), never
+an exception. Numbers of several seeds print as ``mean ± std``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from prediflow.report.runs import RunGroup, Stat, predictor_name
+
+METRICS = ("ade", "fde", "mmade", "mmfde")
+PARTS = ("best", "median", "worst")
+METRIC_LABELS = {"ade": "ADE", "fde": "FDE", "mmade": "MMADE", "mmfde": "MMFDE"}
+PREDICTOR_ORDER = ("dlow", "humanmac", "transfusion", "swiftdiff")
+# Row order of Table II: predictors, honest baselines, refiners, and PrediFlow last (as the paper).
+REFINER_ORDER = (
+    ("flow", False),
+    ("det", True),
+    ("det", False),
+    ("gcn", False),
+    ("gcn", True),
+    ("flow", True),
+)
+AGG_LABELS = {
+    "all": "Adding individual residuals (full stochasticity)",
+    "mean": "Adding mean of residuals (robustness)",
+}
+# A horizon key: "<metric>_<seconds>s_<part>", e.g. "fde_0.5s_best".
+HORIZON_RE = re.compile(r"^(?P<metric>.+?)_(?P<h>\d+(\.\d+)?)s_(?P<part>best|median|worst)$")
+EVENT_METRICS = ("ade_median", "fde_median")
+
+Getter = Callable[[str], "Stat | None"]
+
+
+@dataclass(frozen=True)
+class Column:
+    """A table column: a header and the parts of each cell (B/M/W, or one value)."""
+
+    header: str
+    parts: tuple[str, ...] = ("value",)
+    fmt: str = ".3f"
+    bold_min: bool = True  # bold the lowest value per part (off where lower is not better)
+
+
+@dataclass
+class Cell:
+    """One cell: numbers (one per column part) or a text, with per-part bold flags."""
+
+    values: tuple[Stat | None, ...] = ()
+    text: str | None = None
+    percent: bool = False
+    bold: tuple[bool, ...] = ()
+
+
+@dataclass
+class Row:
+    """A table row; ``section`` draws a rule above it (LaTeX ``\\midrule``)."""
+
+    label: str
+    cells: list[Cell]
+    section: bool = False
+    compare: bool = True  # take part in "best per column" bolding
+    n_seeds: int = 1  # shown after the label in Markdown / LaTeX when > 1
+
+
+@dataclass
+class Table:
+    """A rendered-format-independent table."""
+
+    key: str
+    title: str
+    columns: list[Column]
+    rows: list[Row] = field(default_factory=list)
+    note: str = ""
+
+    def bold_best(self) -> None:
+        """Bold the lowest mean of every numeric column part among rows with ``compare``."""
+        for c, col in enumerate(self.columns):
+            if not col.bold_min:
+                continue
+            for p in range(len(col.parts)):
+                vals = [
+                    (r.cells[c].values[p].mean, r)
+                    for r in self.rows
+                    if r.compare
+                    and len(r.cells[c].values) > p
+                    and r.cells[c].values[p] is not None
+                ]
+                if len(vals) < 2:
+                    continue
+                best = min(v for v, _ in vals)
+                for v, r in vals:
+                    cell = r.cells[c]
+                    flags = list(cell.bold) or [False] * len(cell.values)
+                    flags[p] = flags[p] or v == best
+                    cell.bold = tuple(flags)
+
+
+@dataclass(frozen=True)
+class Omitted:
+    """A table that could not be built, with the one-line reason."""
+
+    key: str
+    title: str
+    reason: str
+
+
+Item = Table | Omitted
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def _getter(group: RunGroup, prefix: str) -> Getter:
+    return lambda key: group.get(prefix + key)
+
+
+def _bmw_columns() -> list[Column]:
+    return [Column(f"{METRIC_LABELS[m]}-B/M/W (m)", PARTS) for m in METRICS]
+
+
+def _bmw_cells(get: Getter) -> list[Cell]:
+    return [Cell(tuple(get(f"{m}_{p}") for p in PARTS)) for m in METRICS]
+
+
+def _has_bmw(get: Getter) -> bool:
+    return any(get(f"{m}_{p}") is not None for m in METRICS for p in PARTS)
+
+
+def _group_row(group: RunGroup, cells: list[Cell], **kw: bool) -> Row:
+    return Row(group.name, cells, n_seeds=len(group.runs), **kw)
+
+
+def _cfg(group: RunGroup, key: str, default: object = None) -> object:
+    return group.config.get(key, default)
+
+
+def _refiner(group: RunGroup) -> str:
+    return str(_cfg(group, "refiner") or "none").lower()
+
+
+def _matches(group: RunGroup, refiner: str, robot_cond: bool, agg: str) -> bool:
+    return (
+        _refiner(group) == refiner
+        and bool(_cfg(group, "robot_cond", False)) == robot_cond
+        and str(_cfg(group, "agg", "mean")) == agg
+    )
+
+
+def _predictor_source(
+    group: RunGroup, groups: Sequence[RunGroup], split: str
+) -> tuple[Getter, RunGroup] | None:
+    """Raw-predictor numbers for ``group``: its ``baselines.predictor`` block, else a none run."""
+    # The baselines block is computed on the test windows only.
+    if split == "test" and group.has_prefix("baselines/predictor/"):
+        return _getter(group, "baselines/predictor/"), group
+    pred = _cfg(group, "predictor")
+    for g in groups:
+        if (
+            _refiner(g) == "none"
+            and _cfg(g, "predictor") == pred
+            and _has_bmw(_getter(g, f"{split}/"))
+        ):
+            return _getter(g, f"{split}/"), g
+    return None
+
+
+def _inference_time(group: RunGroup) -> Stat | None:
+    total = group.get("timing/total_s")
+    if total is not None:
+        return total
+    parts = [group.get("timing/predictor_s"), group.get("timing/refiner_s")]
+    parts = [p for p in parts if p is not None]
+    return Stat(sum(p.mean for p in parts), 0.0, 1) if parts else None
+
+
+def _pred_rank(group: RunGroup) -> int:
+    p = str(_cfg(group, "predictor", ""))
+    return PREDICTOR_ORDER.index(p) if p in PREDICTOR_ORDER else len(PREDICTOR_ORDER)
+
+
+def _ref_rank(group: RunGroup) -> int:
+    key = (_refiner(group), bool(_cfg(group, "robot_cond", False)))
+    return REFINER_ORDER.index(key) if key in REFINER_ORDER else len(REFINER_ORDER)
+
+
+# ---------------------------------------------------------------------------- tables
+
+
+def table_improvement(
+    groups: Sequence[RunGroup],
+    split: str = "test",
+    refiner: str = "flow",
+    robot_cond: bool = True,
+    agg: str = "mean",
+) -> Item:
+    """Table I: the predictor, the chosen refiner, and the percentage of improvement.
+
+    Improvement per metric and part is ``(pred - ref) / pred * 100`` on the seed means (positive
+    = the refiner lowers the error; bold in the output).
+
+    Args:
+        groups: run groups.
+        split: ``test`` or ``val``.
+        refiner: config ``refiner`` of the chosen row.
+        robot_cond: config ``robot_cond`` of the chosen row.
+        agg: config ``agg`` of the chosen row.
+
+    Returns:
+        The table, or :class:`Omitted` if the refiner run or its predictor numbers are missing.
+    """
+    title = "Table I: percentage of improvement with the refiner"
+    chosen = [g for g in groups if _matches(g, refiner, robot_cond, agg)]
+    if not chosen:
+        return Omitted(
+            "improvement",
+            title,
+            f"no run with refiner={refiner} robot_cond={robot_cond} agg={agg}",
+        )
+    table = Table(
+        "improvement",
+        title,
+        _bmw_columns(),
+        note="Improvement = (predictor - refiner) / predictor x 100; bold = improved.",
+    )
+    for g in chosen:
+        source = _predictor_source(g, groups, split)
+        if source is None:
+            continue
+        pred_get, _ = source
+        ref_get = _getter(g, f"{split}/")
+        table.rows.append(
+            Row(predictor_name(g.config), _bmw_cells(pred_get), section=bool(table.rows))
+        )
+        table.rows.append(_group_row(g, _bmw_cells(ref_get)))
+        cells = []
+        for m in METRICS:
+            vals, bold = [], []
+            for p in PARTS:
+                pv, rv = pred_get(f"{m}_{p}"), ref_get(f"{m}_{p}")
+                if pv is None or rv is None or pv.mean == 0:
+                    vals.append(None)
+                    bold.append(False)
+                    continue
+                pct = (pv.mean - rv.mean) / pv.mean * 100.0
+                vals.append(Stat(pct))
+                bold.append(pct > 0)
+            cells.append(Cell(tuple(vals), percent=True, bold=tuple(bold)))
+        table.rows.append(Row("Percentage of improvement", cells, section=True))
+    if not table.rows:
+        return Omitted(
+            "improvement",
+            title,
+            "no predictor numbers (no baselines.predictor block and no refiner=none run)",
+        )
+    return table
+
+
+def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
+    """Table II: predictors, honest baselines and refiners, with inference time.
+
+    Args:
+        groups: run groups.
+        split: ``test`` or ``val``.
+
+    Returns:
+        The table (bold = lowest per column part), or :class:`Omitted` if there are no runs.
+    """
+    title = "Table II: comparison with other predictors and refiners"
+    cols = [Column("Inference Time (s)", fmt=".4g"), *_bmw_columns()]
+    with_metrics = [g for g in groups if _has_bmw(_getter(g, f"{split}/"))]
+    if not with_metrics:
+        return Omitted("comparison", title, f"no run reports {split} metrics")
+    table = Table("comparison", title, cols)
+    preds = sorted((g for g in with_metrics if _refiner(g) == "none"), key=_pred_rank)
+    refs = sorted(
+        (g for g in with_metrics if _refiner(g) != "none"),
+        key=lambda g: (_ref_rank(g), _pred_rank(g), str(_cfg(g, "agg", "mean")) != "mean", g.name),
+    )
+    for g in preds:
+        table.rows.append(
+            _group_row(g, [Cell((_inference_time(g),)), *_bmw_cells(_getter(g, f"{split}/"))])
+        )
+    # Predictors without their own run, and the predictor-only baselines, from baselines blocks.
+    seen = {_cfg(g, "predictor") for g in preds}
+    base_rows: list[Row] = []
+    if split == "test":
+        for g in refs:
+            pred = _cfg(g, "predictor")
+            if pred in seen or not g.has_prefix("baselines/predictor/"):
+                continue
+            seen.add(pred)
+            table.rows.append(
+                Row(
+                    predictor_name(g.config),
+                    [
+                        Cell((g.get("timing/predictor_s"),)),
+                        *_bmw_cells(_getter(g, "baselines/predictor/")),
+                    ],
+                )
+            )
+        done: set[object] = set()
+        for g in refs:
+            pred = _cfg(g, "predictor")
+            if pred in done:
+                continue
+            name = predictor_name(g.config)
+            for block, label in (("sample_mean", "sample mean"), ("shrink", "shrunk toward mean")):
+                get = _getter(g, f"baselines/{block}/")
+                if not _has_bmw(get):
+                    continue
+                done.add(pred)
+                factor = get("shrink_factor")
+                if factor is not None:
+                    label += f" (factor {factor.mean:.2f})"
+                base_rows.append(Row(f"{name} {label}", [Cell((None,)), *_bmw_cells(get)]))
+    for i, r in enumerate(base_rows):
+        r.section = i == 0 and bool(table.rows)
+    table.rows.extend(base_rows)
+    for i, g in enumerate(refs):
+        table.rows.append(
+            _group_row(
+                g,
+                [Cell((_inference_time(g),)), *_bmw_cells(_getter(g, f"{split}/"))],
+                section=i == 0 and bool(table.rows),
+            )
+        )
+    table.bold_best()
+    if base_rows:
+        table.note = (
+            "Baseline rows use the predictor's samples only; their inference time "
+            "is about the predictor's."
+        )
+    return table
+
+
+def table_aggregation(groups: Sequence[RunGroup], split: str = "test") -> Item:
+    """Table III: mean vs all residual aggregation of the flow refiner.
+
+    Args:
+        groups: run groups.
+        split: ``test`` or ``val``.
+
+    Returns:
+        The table, or :class:`Omitted` unless a flow config exists with both ``agg`` values.
+    """
+    title = "Table III: residual aggregation strategies"
+    flows = [g for g in groups if _refiner(g) == "flow"]
+
+    def rest(g: RunGroup) -> dict:
+        return {k: v for k, v in g.config.items() if k != "agg"}
+
+    pairs = []
+    for g_all in flows:
+        if str(_cfg(g_all, "agg")) != "all":
+            continue
+        for g_mean in flows:
+            if str(_cfg(g_mean, "agg", "mean")) == "mean" and rest(g_mean) == rest(g_all):
+                pairs.append((g_all, g_mean))
+    if not pairs:
+        return Omitted(
+            "aggregation", title, "needs flow-refiner runs with both agg=mean and agg=all"
+        )
+    has_apd = any(g.get(f"{split}/apd") is not None for pair in pairs for g in pair)
+    cols = [Column("Aggregation", ("text",), bold_min=False), *_bmw_columns()]
+    if has_apd:
+        # Higher APD means more diverse, not better: never bolded.
+        cols.append(Column("APD (m)", bold_min=False))
+    table = Table("aggregation", title, cols)
+    for g_all, g_mean in pairs:
+        first = len(table.rows)
+        source = _predictor_source(g_mean, groups, split)
+        if source is not None:
+            get = source[0]
+            cells = [Cell(text="N/A"), *_bmw_cells(get)]
+            if has_apd:
+                cells.append(Cell((get("apd"),)))
+            table.rows.append(
+                Row(predictor_name(g_mean.config), cells, section=bool(first), compare=False)
+            )
+        for i, g in enumerate((g_all, g_mean)):
+            get = _getter(g, f"{split}/")
+            cells = [Cell(text=AGG_LABELS[str(_cfg(g, "agg", "mean"))]), *_bmw_cells(get)]
+            if has_apd:
+                cells.append(Cell((get("apd"),)))
+            table.rows.append(_group_row(g, cells, section=i == 0 and len(table.rows) > 0))
+    table.bold_best()
+    return table
+
+
+def table_events(groups: Sequence[RunGroup], split: str = "test") -> Item:
+    """Median ADE / FDE per event type, one column per event.
+
+    Args:
+        groups: run groups.
+        split: ``test`` or ``val``.
+
+    Returns:
+        The table, or :class:`Omitted` if no run reports ``<split>/group/...`` keys.
+    """
+    title = "Per-event-type median error (ADE-M / FDE-M)"
+    prefix = f"{split}/group/"
+    events: dict[str, None] = {}
+    for g in groups:
+        for k in g.stats:
+            if k.startswith(prefix) and k.count("/") == 3:
+                events[k.split("/")[2]] = None
+    if not events:
+        return Omitted("events", title, f"no run reports {prefix}<event>/<metric> keys")
+    names = sorted(events)
+    cols = [Column(f"{e} ADE-M / FDE-M (m)", EVENT_METRICS) for e in names]
+    table = Table("events", title, cols)
+    for g in groups:
+        if not g.has_prefix(prefix):
+            continue
+        table.rows.append(
+            _group_row(
+                g, [Cell(tuple(g.get(f"{prefix}{e}/{m}") for m in EVENT_METRICS)) for e in names]
+            )
+        )
+    table.bold_best()
+    return table
+
+
+def horizon_keys(group: RunGroup, split: str = "test") -> dict[tuple[str, float], dict[str, Stat]]:
+    """The group's horizon values: ``(metric, seconds) -> {part: Stat}``."""
+    out: dict[tuple[str, float], dict[str, Stat]] = {}
+    prefix = f"{split}/"
+    for key, stat in group.stats.items():
+        if not key.startswith(prefix) or "/" in key[len(prefix) :]:
+            continue
+        m = HORIZON_RE.match(key[len(prefix) :])
+        if m:
+            out.setdefault((m["metric"], float(m["h"])), {})[m["part"]] = stat
+    return out
+
+
+def _metric_rank(metric: str) -> tuple[int, str]:
+    return (METRICS.index(metric) if metric in METRICS else len(METRICS), metric)
+
+
+def table_horizon(groups: Sequence[RunGroup], split: str = "test") -> Item:
+    """B/M/W error at each prediction horizon, one column per metric and horizon.
+
+    Args:
+        groups: run groups.
+        split: ``test`` or ``val``.
+
+    Returns:
+        The table, or :class:`Omitted` if no run reports horizon keys.
+    """
+    title = "Error vs prediction horizon (B / M / W)"
+    per_group = {g.name: horizon_keys(g, split) for g in groups}
+    cols_keys = sorted(
+        {k for h in per_group.values() for k in h}, key=lambda k: (_metric_rank(k[0]), k[1])
+    )
+    if not cols_keys:
+        return Omitted("horizon", title, f"no run reports {split}/<metric>_<h>s_<part> keys")
+    cols = [Column(f"{METRIC_LABELS.get(m, m)}@{h:g}s B/M/W (m)", PARTS) for m, h in cols_keys]
+    table = Table("horizon", title, cols)
+    for g in groups:
+        h = per_group[g.name]
+        if h:
+            table.rows.append(
+                _group_row(g, [Cell(tuple(h.get(k, {}).get(p) for p in PARTS)) for k in cols_keys])
+            )
+    table.bold_best()
+    return table
+
+
+def build_tables(
+    groups: Sequence[RunGroup],
+    split: str = "test",
+    refiner: str = "flow",
+    robot_cond: bool = True,
+    agg: str = "mean",
+) -> list[Item]:
+    """All tables, in the paper's order, then the event and horizon tables.
+
+    Args:
+        groups: run groups (:func:`prediflow.report.runs.group_runs`).
+        split: ``test`` or ``val``.
+        refiner: Table I's refiner.
+        robot_cond: Table I's robot conditioning.
+        agg: Table I's aggregation.
+
+    Returns:
+        One :class:`Table` or :class:`Omitted` per table.
+    """
+    return [
+        table_improvement(groups, split, refiner, robot_cond, agg),
+        table_comparison(groups, split),
+        table_aggregation(groups, split),
+        table_events(groups, split),
+        table_horizon(groups, split),
+    ]
+
+
+# ---------------------------------------------------------------------------- renderers
+
+
+def _fmt(stat: Stat | None, fmt: str, percent: bool, bold: bool, tex: bool) -> str:
+    if stat is None:
+        return "--" if tex else "–"
+    text = format(stat.mean, fmt)
+    if percent:
+        text += r"\%" if tex else "%"
+    if stat.n > 1:
+        text += (r"$\pm$" if tex else " ± ") + format(stat.std, fmt)
+    if bold:
+        text = rf"\textbf{{{text}}}" if tex else f"**{text}**"
+    return text
+
+
+def _cell_text(cell: Cell, col: Column, tex: bool) -> str:
+    if cell.text is not None:
+        return _tex_escape(cell.text) if tex else cell.text
+    bold = cell.bold or (False,) * len(cell.values)
+    return " / ".join(
+        _fmt(v, col.fmt, cell.percent, b, tex) for v, b in zip(cell.values, bold, strict=True)
+    )
+
+
+def _label(row: Row) -> str:
+    return f"{row.label} ({row.n_seeds} seeds)" if row.n_seeds > 1 else row.label
+
+
+def _tex_escape(text: str) -> str:
+    for a, b in (
+        ("\\", r"\textbackslash{}"),
+        ("&", r"\&"),
+        ("%", r"\%"),
+        ("_", r"\_"),
+        ("#", r"\#"),
+        ("$", r"\$"),
+        ("{", r"\{"),
+        ("}", r"\}"),
+        ("±", r"$\pm$"),
+    ):
+        text = text.replace(a, b)
+    return text
+
+
+def to_markdown(items: Sequence[Item]) -> str:
+    """Render tables as GitHub Markdown (pipe tables; omitted tables as one italic line)."""
+    out = []
+    for item in items:
+        if isinstance(item, Omitted):
+            out.append(f"_{item.title}: omitted ({item.reason})._\n")
+            continue
+        lines = [f"### {item.title}", ""]
+        lines.append("| Model | " + " | ".join(c.header for c in item.columns) + " |")
+        lines.append("|---|" + "---|" * len(item.columns))
+        for r in item.rows:
+            cells = [
+                _cell_text(c, col, tex=False) for c, col in zip(r.cells, item.columns, strict=True)
+            ]
+            lines.append(f"| {_label(r)} | " + " | ".join(cells) + " |")
+        if item.note:
+            lines += ["", item.note]
+        out.append("\n".join(lines) + "\n")
+    return "\n".join(out)
+
+
+def to_latex(items: Sequence[Item]) -> str:
+    """Render tables as booktabs LaTeX ``table*`` floats with ``B / M / W`` cells."""
+    out = []
+    for item in items:
+        if isinstance(item, Omitted):
+            out.append(f"% {_tex_escape(item.title)}: omitted ({_tex_escape(item.reason)}).\n")
+            continue
+        n = len(item.columns) + 1
+        lines = [
+            r"\begin{table*}[htbp]",
+            rf"\caption{{{_tex_escape(item.title)}}}",
+            r"\centering",
+            rf"\begin{{tabular}}{{{'c' * n}}}",
+            r"\toprule",
+            "Model & " + " & ".join(_tex_escape(c.header) for c in item.columns) + r" \\ \midrule",
+        ]
+        for i, r in enumerate(item.rows):
+            if r.section and i > 0:
+                lines.append(r"\midrule")
+            cells = [
+                _cell_text(c, col, tex=True) for c, col in zip(r.cells, item.columns, strict=True)
+            ]
+            lines.append(f"{_tex_escape(_label(r))} & " + " & ".join(cells) + r" \\")
+        lines += [r"\bottomrule", r"\end{tabular}"]
+        if item.note:
+            lines.append(rf"\par\footnotesize {_tex_escape(item.note)}")
+        lines.append(r"\end{table*}")
+        out.append("\n".join(lines) + "\n")
+    return "\n".join(out)
+
+
+def to_csv(items: Sequence[Item]) -> str:
+    """Render tables in long form: ``table,model,column,part,mean,std,n_seeds`` rows."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["table", "model", "column", "part", "mean", "std", "n_seeds"])
+    for item in items:
+        if isinstance(item, Omitted):
+            continue
+        for r in item.rows:
+            for cell, col in zip(r.cells, item.columns, strict=True):
+                if cell.text is not None:
+                    writer.writerow([item.key, r.label, col.header, "text", cell.text, "", ""])
+                    continue
+                for part, v in zip(col.parts, cell.values, strict=True):
+                    if v is not None:
+                        writer.writerow(
+                            [item.key, r.label, col.header, part, repr(v.mean), repr(v.std), v.n]
+                        )
+    return buf.getvalue()

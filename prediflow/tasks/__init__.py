@@ -1,0 +1,1 @@
+"""Tasks: each a ``run(cfg)`` composing data -> predictor -> refiner -> trainer explicitly."""

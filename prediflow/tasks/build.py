@@ -1,0 +1,93 @@
+"""Build objects from a resolved config: the one place where shapes meet hyper-parameters.
+
+Shape arguments (T_o, T_p, L, J, K) come from the data; every other constructor argument comes
+from the YAML of the object's config group. Nothing is injected into sub-configs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from torch import nn
+
+log = logging.getLogger(__name__)
+
+REFINERS = ("flow", "det", "gcn", "none")
+
+
+def plain(cfg: Any) -> Any:
+    """OmegaConf node -> builtins (resolved); anything else unchanged."""
+    if isinstance(cfg, DictConfig) or OmegaConf.is_list(cfg):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return cfg
+
+
+def dims_of(dm: Any) -> dict[str, Any]:
+    """Shape facts of a set-up datamodule, as stored in model files."""
+    has_robot = dm.has_robot
+    return {
+        "t_obs": dm.spec.t_obs,
+        "t_pred": dm.spec.t_pred,
+        "n_coeffs": int(dm.n_dct),
+        "n_joints": dm.n_joints,
+        "n_keypoints": int(dm.trials["train"][0].robot.shape[1]) if has_robot else None,
+        "fps": dm.fps,
+    }
+
+
+def build_predictor_net(pcfg: Any, dims: dict[str, Any]) -> nn.Module:
+    """Instantiate ``predictor.net`` with the data's shapes."""
+    pcfg = plain(pcfg)
+    return instantiate(
+        pcfg["net"], t_obs=dims["t_obs"], t_pred=dims["t_pred"], n_joints=dims["n_joints"],
+        n_coeffs=dims["n_coeffs"],
+    )
+
+
+def build_refiner_net(rcfg: Any, dims: dict[str, Any], robot_cond: bool) -> nn.Module | None:
+    """Instantiate ``refiner.net`` (``None`` for refiner=none) with the data's shapes."""
+    rcfg = plain(rcfg)
+    if rcfg is None or rcfg.get("net") is None:
+        return None
+    robot_dim = 3 * dims["n_keypoints"] if robot_cond else None
+    return instantiate(
+        rcfg["net"], n_coeffs=dims["n_coeffs"], dim=3 * dims["n_joints"], robot_dim=robot_dim
+    )
+
+
+def config_hash(obj: Any) -> str:
+    """Short stable hash of a (resolved) config fragment."""
+    return hashlib.sha1(json.dumps(plain(obj), sort_keys=True).encode()).hexdigest()[:10]
+
+
+def check_run_config(cfg: DictConfig) -> None:
+    """Fail early, naming the key, on configurations that cannot run."""
+    refiner = cfg.get("refiner")
+    name = None if refiner is None else refiner.get("name")
+    if name is not None and name not in REFINERS:
+        raise ValueError(f"refiner={name!r} is unknown; choose one of {REFINERS}")
+    ev = cfg.eval
+    for key in ("n", "m", "val_n", "val_m"):
+        if int(ev[key]) < 1:
+            raise ValueError(f"eval.{key} must be >= 1 (N and M count samples), got {ev[key]}")
+    if cfg.agg not in ("mean", "all"):
+        raise ValueError(f"agg must be 'mean' or 'all', got {cfg.agg!r}")
+    if cfg.robot_cond and name not in (None, "none") and cfg.data.get("n_keypoints") is None:
+        raise ValueError(
+            f"robot_cond=true but data={cfg.data.name} has no robot/partner stream "
+            "(data.n_keypoints is null); run with robot_cond=false"
+        )
+
+
+def predictor_cache_path(cfg: DictConfig, signature: str) -> Path:
+    """Where ``predictor.ckpt=auto`` keeps the predictor for this data + predictor config."""
+    pcfg = plain(cfg.predictor)
+    pcfg.pop("ckpt", None)
+    name = pcfg.get("name", "predictor")
+    return Path(cfg.paths.cache_dir) / "predictors" / f"{name}-{signature}-{config_hash(pcfg)}.pt"

@@ -1,0 +1,54 @@
+"""Pieces shared by the train, pretrain and evaluate tasks."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+log = logging.getLogger(__name__)
+
+
+def build_loggers(cfg: DictConfig) -> list[Any]:
+    """Instantiate every logger of ``cfg.logger`` (CSV, W&B offline, ...)."""
+    lcfg = cfg.get("logger") or {}
+    return [instantiate(v) for v in lcfg.values() if v is not None and "_target_" in v]
+
+
+def build_callbacks(cfg: DictConfig) -> list[Any]:
+    """Instantiate every callback of ``cfg.callbacks``."""
+    ccfg = cfg.get("callbacks") or {}
+    return [instantiate(v) for v in ccfg.values() if v is not None and "_target_" in v]
+
+
+def close_loggers(loggers: list[Any]) -> None:
+    """Finish W&B runs so the next job of a multirun (same process) starts a fresh one."""
+    for lg in loggers:
+        experiment = getattr(lg, "_experiment", None)
+        if experiment is not None and hasattr(experiment, "finish"):
+            experiment.finish()
+
+
+def write_json(path: str | Path, obj: dict[str, Any]) -> Path:
+    """Write JSON atomically, with NaN/inf turned into null (strict JSON for other tools)."""
+
+    def clean(x: Any) -> Any:
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [clean(v) for v in x]
+        return x
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(clean(obj), indent=1, sort_keys=True))
+    tmp.replace(path)
+    return path

@@ -1,0 +1,238 @@
+"""``pretrain``: train (or distil) a predictor of the zoo, evaluate it, and serve it frozen.
+
+``obtain_predictor(cfg, dm)`` is what the refiner runs call: ``predictor.ckpt`` is a model file
+path, or ``auto`` — reuse the cached predictor trained on the same data signature with the same
+predictor config, or train it now (``<cache_dir>/predictors/<name>-<data>-<config>.pt``).
+
+Training styles (``predictor.train.mode``):
+- ``data``: the predictor's own loss on ground-truth windows (TransFusion/HumanMAC ε-loss,
+  SwiftDiff's direct loss, DLow's VAE then mapping stages);
+- ``distill`` (SwiftDiff): multi-step TransFusion teacher (``predictor.teacher``, itself
+  ``auto``) -> one-step teacher of the same architecture -> MLP student, each matching the
+  previous model's output from the same noise.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+from hydra.utils import instantiate
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.loggers import CSVLogger
+from omegaconf import DictConfig, OmegaConf
+from torch import nn
+
+from prediflow.lit.checkpoints import check_data_signature, load_model_file, save_model_file
+from prediflow.lit.predictor_module import PredictorModule
+from prediflow.models.predictors.base import FrozenPredictor
+from prediflow.pipeline import PrediFlow
+from prediflow.tasks.build import build_predictor_net, config_hash, dims_of, plain
+from prediflow.tasks.common import build_callbacks, build_loggers, close_loggers, write_json
+
+log = logging.getLogger(__name__)
+
+
+def _trainer(cfg: DictConfig, tcfg: dict[str, Any], out_dir: Path, loggers: list[Any] | None,
+             callbacks: list[Any] | None) -> L.Trainer:
+    ckpt = ModelCheckpoint(dirpath=out_dir / "checkpoints", save_last=True, save_top_k=0)
+    kwargs: dict[str, Any] = {"max_epochs": int(tcfg["max_epochs"]), "default_root_dir": str(out_dir)}
+    return instantiate(
+        cfg.trainer, **kwargs,
+        logger=loggers if loggers is not None else CSVLogger(str(out_dir), name="csv", version=""),
+        callbacks=[ckpt, *(callbacks or [])],
+    )
+
+
+def fit_stage(
+    cfg: DictConfig,
+    dm: Any,
+    trainee: nn.Module,
+    tcfg: dict[str, Any],
+    out_dir: Path,
+    ema_target: nn.Module | None = None,
+    loggers: list[Any] | None = None,
+    callbacks: list[Any] | None = None,
+) -> nn.Module:
+    """Train ``trainee.loss`` with the run's trainer config; return the (EMA) trained module."""
+    module = PredictorModule(
+        trainee, lr=float(tcfg["lr"]), weight_decay=float(tcfg.get("weight_decay", 0.0)),
+        warmup_frac=float(tcfg.get("warmup_frac", 0.05)), ema_decay=tcfg.get("ema_decay"),
+        ema_target=ema_target, hparams={"predictor_train": tcfg},
+    )
+    saved = dm.samples_per_epoch
+    if tcfg.get("samples_per_epoch"):
+        dm.samples_per_epoch = int(tcfg["samples_per_epoch"])
+    try:
+        trainer = _trainer(cfg, tcfg, out_dir, loggers, callbacks)
+        trainer.fit(module, datamodule=dm)
+    finally:
+        dm.samples_per_epoch = saved
+    if trainer.interrupted:
+        raise KeyboardInterrupt(f"predictor training in {out_dir} was interrupted")
+    return module.trained()
+
+
+def train_predictor(pcfg: dict[str, Any], cfg: DictConfig, dm: Any, out_dir: Path,
+                    loggers: list[Any] | None = None, callbacks: list[Any] | None = None) -> nn.Module:
+    """Train the predictor described by ``pcfg`` (a resolved ``predictor`` config)."""
+    dims = dims_of(dm)
+    tcfg = pcfg["train"]
+    mode = tcfg.get("mode", "data")
+    if mode == "data":
+        predictor = build_predictor_net(pcfg, dims)
+        stages = getattr(predictor, "training_stages", None)
+        if stages is None:
+            return fit_stage(cfg, dm, predictor, tcfg, out_dir, loggers=loggers, callbacks=callbacks)
+        # Multi-stage models (DLow: VAE, then the diversity mapping on the frozen VAE).
+        for stage in stages():
+            trainee = predictor.stage_trainee(stage)
+            stage_cfg = dict(tcfg, **tcfg.get("stages", {}).get(stage, {}))
+            trained = fit_stage(cfg, dm, trainee, stage_cfg, out_dir / stage,
+                                ema_target=predictor.stage_module(stage), loggers=loggers,
+                                callbacks=callbacks)
+            predictor.stage_module(stage).load_state_dict(trained.state_dict())
+        return predictor
+    if mode != "distill":
+        raise ValueError(f"predictor.train.mode must be 'data' or 'distill', got {mode!r}")
+    from prediflow.models.predictors.distill import Distiller
+
+    if "teacher" not in pcfg:
+        raise ValueError("predictor.train.mode=distill needs a predictor.teacher config")
+    teacher = obtain_predictor_from(pcfg["teacher"], cfg, dm)
+    # Stage 1: a one-step model of the teacher's architecture, initialised from the teacher.
+    one_step = _cached_stage(
+        {"teacher": pcfg["teacher"], "stage": "one_step_teacher", "train": tcfg.get("one_step")},
+        cfg, dm, lambda: _distil(cfg, dm, copy.deepcopy(teacher), teacher, "one_step_teacher",
+                                 tcfg["one_step"], out_dir / "one_step_teacher"),
+        pcfg["teacher"],
+    )
+    student = build_predictor_net(pcfg, dims)
+    trainee = Distiller(student, FrozenPredictor(one_step), stage="student")
+    trained = fit_stage(cfg, dm, trainee, tcfg, out_dir / "student", ema_target=student,
+                        loggers=loggers, callbacks=callbacks)
+    student.load_state_dict(trained.state_dict())
+    return student
+
+
+def _distil(cfg: DictConfig, dm: Any, student: nn.Module, teacher: nn.Module, stage: str,
+            tcfg: dict[str, Any], out_dir: Path) -> nn.Module:
+    from prediflow.models.predictors.distill import Distiller
+
+    student.requires_grad_(True)
+    trainee = Distiller(student, FrozenPredictor(teacher), stage=stage)
+    trained = fit_stage(cfg, dm, trainee, tcfg, out_dir, ema_target=student)
+    student.load_state_dict(trained.state_dict())
+    return student
+
+
+def _cached_stage(key_cfg: dict[str, Any], cfg: DictConfig, dm: Any, build: Any,
+                  arch_cfg: dict[str, Any]) -> nn.Module:
+    """Cache an intermediate model (e.g. the one-step teacher) like ``ckpt=auto`` predictors."""
+    name = f"{arch_cfg.get('name', 'model')}_{key_cfg['stage']}"
+    path = (Path(cfg.paths.cache_dir) / "predictors"
+            / f"{name}-{dm.signature()}-{config_hash(key_cfg)}.pt")
+    dims = dims_of(dm)
+    if path.is_file():
+        blob = load_model_file(path)
+        check_data_signature(blob, dm.signature(), path)
+        model = build_predictor_net(arch_cfg, dims)
+        model.load_state_dict(blob["predictor"])
+        return model
+    model = build()
+    save_model_file(path, "predictor", {"predictor": arch_cfg, "stage": key_cfg}, dm.signature(),
+                    dims, model)
+    return model
+
+
+def load_predictor_file(path: str | Path, dm: Any) -> nn.Module:
+    """Load a predictor (or pipeline) model file, refusing one trained on other data."""
+    blob = load_model_file(path)
+    check_data_signature(blob, dm.signature(), path)
+    dims = dims_of(dm)
+    saved = blob["dims"]
+    for key in ("t_obs", "t_pred", "n_coeffs", "n_joints"):
+        if saved.get(key) != dims[key]:
+            raise ValueError(f"checkpoint {path} has {key}={saved.get(key)}, data has {dims[key]}")
+    predictor = build_predictor_net(blob["config"]["predictor"], dims)
+    predictor.load_state_dict(blob["predictor"])
+    return predictor
+
+
+def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.Module:
+    """The predictor for ``pcfg``: from its ``ckpt`` file, or ``auto`` (cached or trained now)."""
+    pcfg = plain(pcfg)
+    ckpt = pcfg.get("ckpt", "auto")
+    if ckpt not in (None, "auto"):
+        return load_predictor_file(ckpt, dm)
+    key = dict(pcfg)
+    key.pop("ckpt", None)
+    path = (Path(cfg.paths.cache_dir) / "predictors"
+            / f"{pcfg.get('name', 'predictor')}-{dm.signature()}-{config_hash(key)}.pt")
+    if path.is_file():
+        log.info("reusing predictor %s", path)
+        return load_predictor_file(path, dm)
+    if ckpt is None:
+        raise ValueError("predictor.ckpt is null: give a model file path or 'auto'")
+    log.info("no cached %s predictor for this data/config: training it (%s)", pcfg["name"], path)
+    out_dir = Path(cfg.paths.cache_dir) / "predictors" / f".train-{path.stem}"
+    predictor = train_predictor(pcfg, cfg, dm, out_dir)
+    save_model_file(path, "predictor", {"predictor": pcfg}, dm.signature(), dims_of(dm), predictor)
+    return predictor
+
+
+def obtain_predictor(cfg: DictConfig, dm: Any) -> nn.Module:
+    """The run's predictor (``cfg.predictor``)."""
+    return obtain_predictor_from(cfg.predictor, cfg, dm)
+
+
+def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Train (``mode=train``) or load (``mode=eval``) a predictor and evaluate it.
+
+    Writes ``<run dir>/metrics.json`` (same schema as the refiner runs, ``config.refiner="none"``)
+    and ``<run dir>/checkpoints/predictor.pt``.
+    """
+    from prediflow.tasks.train import evaluate_model, run_summary, setup_data
+
+    L.seed_everything(int(cfg.seed), workers=True)
+    out_dir = Path(cfg.paths.output_dir)
+    start = time.perf_counter()
+    dm = setup_data(cfg)
+    dims = dims_of(dm)
+    loggers: list[Any] = []
+    if cfg.mode == "train":
+        loggers = build_loggers(cfg)
+        pcfg = plain(cfg.predictor)
+        predictor = train_predictor(pcfg, cfg, dm, out_dir, loggers=loggers or None,
+                                    callbacks=[c for c in build_callbacks(cfg)
+                                               if not isinstance(c, ModelCheckpoint)])
+        path = save_model_file(out_dir / "checkpoints" / "predictor.pt", "predictor",
+                               {"predictor": pcfg}, dm.signature(), dims, predictor)
+        if pcfg.get("ckpt") == "auto":
+            key = dict(pcfg)
+            key.pop("ckpt", None)
+            cache = (Path(cfg.paths.cache_dir) / "predictors"
+                     / f"{pcfg['name']}-{dm.signature()}-{config_hash(key)}.pt")
+            if not cache.is_file():
+                save_model_file(cache, "predictor", {"predictor": pcfg}, dm.signature(), dims, predictor)
+        log.info("predictor saved to %s", path)
+    elif cfg.mode == "eval":
+        predictor = obtain_predictor(cfg, dm)
+    else:
+        raise ValueError(f"mode must be 'train' or 'eval', got {cfg.mode!r}")
+    model = PrediFlow(FrozenPredictor(predictor), None, dims["t_obs"], dims["t_pred"],
+                      dims["n_coeffs"], robot_cond=False)
+    cfg_eval = OmegaConf.merge(cfg, {"refiner": {"name": "none", "net": None}})
+    if cfg.get("trainer", {}).get("fast_dev_run"):
+        metrics = {"config": run_summary(cfg_eval), "fast_dev_run": True}
+    else:
+        metrics = evaluate_model(cfg_eval, model, dm, int(cfg.eval.n), 1, "mean")
+        metrics["config"] = run_summary(cfg_eval)
+        metrics["wall_s"] = time.perf_counter() - start
+    write_json(out_dir / "metrics.json", metrics)
+    close_loggers(loggers)
+    return metrics, {"datamodule": dm, "model": model}

@@ -1,0 +1,152 @@
+"""``train``: fit a refiner on the frozen predictor, then evaluate it (DESIGN.md §5).
+
+``run(cfg)`` composes data -> predictor -> refiner -> LightningModule -> Trainer explicitly and
+writes ``<run dir>/metrics.json``::
+
+    {"val": {...}, "test": {"ade_best": ..., ..., "apd": ...},
+     "baselines": {"predictor": {...}, "sample_mean": {...}, "shrink": {..., "shrink_factor"}},
+     "timing": {"predictor_s", "refiner_s", "total_s", "device"},
+     "config": {"refiner", "robot_cond", "agg", "predictor", "seed", "n", "m", "n_steps"}}
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from prediflow.evaluation import choose_shrink, evaluate_split, time_pipeline
+from prediflow.lit.checkpoints import save_model_file
+from prediflow.lit.refiner_module import RefinerModule
+from prediflow.models.predictors.base import FrozenPredictor
+from prediflow.pipeline import PrediFlow
+from prediflow.tasks.build import build_refiner_net, check_run_config, dims_of, plain
+from prediflow.tasks.common import build_callbacks, build_loggers, close_loggers, write_json
+from prediflow.tasks.pretrain import obtain_predictor
+
+log = logging.getLogger(__name__)
+
+
+def setup_data(cfg: DictConfig) -> Any:
+    """Instantiate and set up the datamodule of ``cfg.data``."""
+    dm = instantiate(cfg.data)
+    dm.prepare_data()
+    dm.setup()
+    return dm
+
+
+def evaluate_model(
+    cfg: DictConfig, model: PrediFlow, dm: Any, n: int, m: int, agg: str
+) -> dict[str, Any]:
+    """Evaluate on val and test, tune the shrinkage baseline on val, time the pipeline."""
+    ev = cfg.eval
+    links = None
+    if dm.has_robot:
+        links = [tuple(p) for p in dm.trials["train"][0].meta.get("robot_links", [])] or None
+    kwargs = dict(
+        n=n, m=m, agg=agg, horizons=tuple(ev.horizons), penetration_radius=float(ev.penetration_radius),
+        robot_links=links, shrink_grid=tuple(ev.shrink_grid), seed=int(cfg.seed),
+    )
+    results: dict[str, Any] = {}
+    raw = {split: evaluate_split(model, dm, split, **kwargs) for split in ev.splits}
+    lam = choose_shrink(raw["val"]) if "val" in raw and ev.shrink_grid else None
+    main = "model" if model.refiner is not None else "predictor"
+    for split, res in raw.items():
+        results[split] = res[main]
+    baselines: dict[str, Any] = {}
+    for split, res in raw.items():
+        baselines.setdefault("predictor", {})[split] = res["predictor"]
+        baselines.setdefault("sample_mean", {})[split] = res["sample_mean"]
+        if lam is not None:
+            baselines.setdefault("shrink", {})[split] = dict(res[f"shrink@{lam:g}"], shrink_factor=lam)
+    # Flatten the test baselines to the schema of docs/report.md (the val ones stay nested).
+    results["baselines"] = {k: dict(v.get("test", {}), val=v.get("val")) for k, v in baselines.items()}
+    ds = dm.eval_dataset("test")
+    first = ds[0]
+    human = first["human"][None, : dm.spec.t_obs]
+    robot = first["robot"][None, : dm.spec.t_obs] if "robot" in first else None
+    results["timing"] = time_pipeline(model, human, robot, n=n, m=m, agg=agg,
+                                      n_warmup=int(ev.timing_warmup), n_runs=int(ev.timing_runs))
+    return results
+
+
+def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Train and evaluate one refiner configuration.
+
+    Returns:
+        ``(metrics, objects)``: the content of ``metrics.json`` and the built objects.
+    """
+    check_run_config(cfg)
+    L.seed_everything(int(cfg.seed), workers=True)
+    out_dir = Path(cfg.paths.output_dir)
+    start = time.perf_counter()
+    dm = setup_data(cfg)
+    robot_cond = bool(cfg.robot_cond) and cfg.refiner.name != "none"
+    if robot_cond and not dm.has_robot:
+        raise ValueError(f"robot_cond=true but data={cfg.data.name} has no robot/partner stream")
+    dims = dims_of(dm)
+    predictor = FrozenPredictor(obtain_predictor(cfg, dm))
+    refiner = build_refiner_net(cfg.refiner, dims, robot_cond)
+    model = PrediFlow(predictor, refiner, dims["t_obs"], dims["t_pred"], dims["n_coeffs"],
+                      robot_cond)
+    objects: dict[str, Any] = {"datamodule": dm, "model": model}
+    loggers: list[Any] = []
+    eval_model = model
+    if refiner is not None:
+        loggers = build_loggers(cfg)
+        module = RefinerModule(
+            model, lr=float(cfg.optim.lr), weight_decay=float(cfg.optim.weight_decay),
+            warmup_frac=float(cfg.optim.warmup_frac), ema_decay=cfg.optim.ema_decay,
+            alpha_batches=int(cfg.optim.alpha_batches), val_n=int(cfg.eval.val_n),
+            val_m=int(cfg.eval.val_m), agg=str(cfg.agg), fps=dm.fps,
+            horizons=tuple(cfg.eval.horizons), hparams=plain(cfg),
+        )
+        trainer = instantiate(cfg.trainer, logger=loggers or False, callbacks=build_callbacks(cfg))
+        trainer.fit(module, datamodule=dm, ckpt_path=cfg.get("ckpt_path"))
+        objects.update(module=module, trainer=trainer)
+        if trainer.interrupted:
+            close_loggers(loggers)
+            raise KeyboardInterrupt("training interrupted; resume with ckpt_path=<run>/checkpoints/last.ckpt")
+        eval_model = module.eval_model()
+        save_model_file(out_dir / "checkpoints" / "prediflow.pt", "pipeline", plain(cfg),
+                        dm.signature(), dims, predictor, eval_model.refiner)
+    if cfg.get("trainer", {}).get("fast_dev_run"):
+        metrics = {"config": run_summary(cfg), "fast_dev_run": True}
+        write_json(out_dir / "metrics.json", metrics)
+        close_loggers(loggers)
+        return metrics, objects
+    metrics = evaluate_model(cfg, eval_model, dm, int(cfg.eval.n), int(cfg.eval.m), str(cfg.agg))
+    metrics["config"] = run_summary(cfg)
+    metrics["wall_s"] = time.perf_counter() - start
+    alpha = getattr(eval_model.refiner, "alpha", None)
+    if alpha is not None:
+        metrics["alpha"] = float(alpha)
+    write_json(out_dir / "metrics.json", metrics)
+    for lg in loggers:
+        lg.log_metrics({f"test/{k}": v for k, v in metrics["test"].items()})
+    close_loggers(loggers)
+    log.info("metrics written to %s", out_dir / "metrics.json")
+    return metrics, objects
+
+
+def run_summary(cfg: DictConfig) -> dict[str, Any]:
+    """The config facts the report needs."""
+    rnet = cfg.refiner.get("net") or {}
+    return {
+        "refiner": cfg.refiner.name,
+        "robot_cond": bool(cfg.robot_cond) and cfg.refiner.name != "none",
+        "agg": str(cfg.agg),
+        "predictor": cfg.predictor.name,
+        "data": cfg.data.name,
+        "seed": int(cfg.seed),
+        "n": int(cfg.eval.n),
+        "m": int(cfg.eval.m),
+        "n_steps": int(rnet.get("n_steps", 1)) if rnet else None,
+        "device": "cuda" if torch.cuda.is_available() else "cpu",
+    }

@@ -1,0 +1,128 @@
+"""Unit tests for the shared network blocks (time embedding, AdaLN, SE-Transformer)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from prediflow.models.nn import (
+    AdaLNModulation,
+    SEBlock,
+    SETransformer,
+    TimestepEmbedding,
+    TokenSE,
+    modulate,
+    sinusoidal_embedding,
+)
+
+
+def test_sinusoid_is_cos_then_sin():
+    t = torch.tensor([0.0, 2.0])
+    emb = sinusoidal_embedding(t, 8, max_period=10000.0)
+    freqs = torch.exp(-torch.log(torch.tensor(10000.0)) * torch.arange(4) / 4)
+    torch.testing.assert_close(emb[1, :4], torch.cos(2.0 * freqs))
+    torch.testing.assert_close(emb[1, 4:], torch.sin(2.0 * freqs))
+    torch.testing.assert_close(emb[0], torch.cat([torch.ones(4), torch.zeros(4)]))
+    assert sinusoidal_embedding(t, 7).shape == (2, 7)
+
+
+def test_t_scale_separates_nearby_flow_times():
+    t = torch.tensor([0.0, 0.01])
+    raw = sinusoidal_embedding(t, 32)
+    scaled = sinusoidal_embedding(t * 1000.0, 32)
+    # Without t_scale the two times are nearly identical; with t_scale=1000 they are not.
+    assert (raw[0] - raw[1]).norm() < 0.02
+    assert (scaled[0] - scaled[1]).norm() > 1.0
+    torch.manual_seed(0)
+    emb = TimestepEmbedding(32, t_scale=1000.0)
+    out = emb(t)
+    assert out.shape == (2, 32)
+    assert (out[0] - out[1]).abs().max() > 1e-2
+
+
+def test_timestep_embedding_accepts_int_steps():
+    emb = TimestepEmbedding(16)
+    assert emb(torch.tensor([0, 5, 999])).shape == (3, 16)
+
+
+def test_modulate_formula():
+    x = torch.randn(2, 3, 4)
+    shift, scale = torch.randn(2, 4), torch.randn(2, 4)
+    want = x * (1 + scale[:, None, :]) + shift[:, None, :]
+    torch.testing.assert_close(modulate(x, shift, scale), want)
+
+
+def test_adaln_modulation_is_zero_at_init():
+    mod = AdaLNModulation(5, 8, 6)
+    chunks = mod(torch.randn(3, 5))
+    assert len(chunks) == 6
+    for c in chunks:
+        assert c.shape == (3, 8)
+        assert torch.equal(c, torch.zeros_like(c))
+
+
+def test_token_se_uses_real_token_count():
+    se = TokenSE(23, reduction=4)
+    assert se.fc1.in_features == 23 and se.fc1.out_features == 5
+    assert se.fc2.out_features == 23
+    assert se.fc1.bias is None and se.fc2.bias is None
+    x = torch.randn(2, 23, 16)
+    out = se(x)
+    w = out / x
+    # One weight per token, shared by all channels, in (0, 1).
+    torch.testing.assert_close(w, w[:, :, :1].expand_as(w))
+    assert (w > 0).all() and (w < 1).all()
+    with pytest.raises(ValueError):
+        se(torch.randn(2, 21, 16))
+
+
+def test_plain_block_ffn_zero_init():
+    blk = SEBlock(6, 16, 2, 32, 0.0)
+    assert torch.equal(blk.ff[-1].weight, torch.zeros_like(blk.ff[-1].weight))
+    with pytest.raises(ValueError):
+        blk(torch.randn(2, 6, 16), torch.randn(2, 4))
+
+
+def test_adaln_block_is_x_plus_se_at_init_and_cond_matters_after_a_step():
+    torch.manual_seed(0)
+    blk = SEBlock(6, 16, 2, 32, 0.0, cond_dim=8)
+    x, c1, c2 = torch.randn(4, 6, 16), torch.randn(4, 8), torch.randn(4, 8)
+    want = x + blk.se(x)
+    torch.testing.assert_close(blk(x, c1), want)
+    torch.testing.assert_close(blk(x, c2), want)
+    with pytest.raises(ValueError):
+        blk(x)
+    opt = torch.optim.SGD(blk.parameters(), lr=0.1)
+    for _ in range(2):  # step 1 moves the gates, step 2 the branches behind them
+        opt.zero_grad()
+        (blk(x, c1) - torch.randn(4, 6, 16)).pow(2).mean().backward()
+        opt.step()
+    assert not torch.allclose(blk(x, c1), blk(x, c2))
+    assert blk.ff[-1].weight.grad.abs().sum() > 0  # the FFN is not stuck behind a zero gate
+
+
+@pytest.mark.parametrize("cond_dim", [None, 8])
+def test_se_transformer_shapes_and_layout(cond_dim):
+    net = SETransformer(n_tokens=7, dim=16, depth=3, n_heads=2, ff_dim=32, dropout=0.1,
+                        cond_dim=cond_dim)
+    assert len(net.in_blocks) == 1 and len(net.out_blocks) == 1
+    cond = None if cond_dim is None else torch.randn(2, cond_dim)
+    assert net(torch.randn(2, 7, 16), cond).shape == (2, 7, 16)
+    deep = SETransformer(7, 16, 7, n_heads=2, ff_dim=32)
+    assert (len(deep.in_blocks), len(deep.out_blocks), len(deep.skip_linears)) == (3, 3, 3)
+    assert deep.skip_linears[0].in_features == 32
+
+
+def test_se_transformer_rejects_even_depth_and_wrong_tokens():
+    with pytest.raises(ValueError):
+        SETransformer(7, 16, 4, n_heads=2)
+    net = SETransformer(7, 16, 1, n_heads=2, ff_dim=32)
+    with pytest.raises(ValueError):
+        net(torch.randn(2, 8, 16))
+
+
+def test_se_transformer_adaln_identity_at_init_ignores_cond():
+    torch.manual_seed(0)
+    net = SETransformer(5, 16, 3, n_heads=2, ff_dim=32, dropout=0.0, cond_dim=4)
+    x = torch.randn(3, 5, 16)
+    torch.testing.assert_close(net(x, torch.randn(3, 4)), net(x, torch.randn(3, 4)))

@@ -1,0 +1,355 @@
+"""Report tables from hand-written metrics.json files (no training involved)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from prediflow.report import (
+    MetricsFileError,
+    Omitted,
+    Table,
+    build_tables,
+    group_runs,
+    load_runs,
+    run_name,
+    to_csv,
+    to_latex,
+    to_markdown,
+)
+from prediflow.report.tables import table_aggregation, table_improvement
+
+# The paper's Table I numbers: SwiftDiff (predictor) and PrediFlow (flow + robot + mean).
+SWIFTDIFF = (
+    (0.163, 0.248, 0.506),
+    (0.219, 0.406, 0.938),
+    (0.228, 0.322, 0.574),
+    (0.270, 0.464, 0.988),
+)
+PREDIFLOW = (
+    (0.159, 0.221, 0.374),
+    (0.232, 0.368, 0.664),
+    (0.230, 0.299, 0.446),
+    (0.288, 0.428, 0.717),
+)
+# Paper Table I, "Percentage of Improvement" row, rounded to 3 decimals as printed.
+PAPER_IMPROVEMENT = (
+    (2.454, 10.887, 26.087),
+    (-5.936, 9.360, 29.211),
+    (-0.877, 7.143, 22.300),
+    (-6.667, 7.759, 27.429),
+)
+CFG = {
+    "refiner": "flow",
+    "robot_cond": True,
+    "agg": "mean",
+    "predictor": "swiftdiff",
+    "seed": 0,
+    "n": 50,
+    "m": 10,
+    "n_steps": 1,
+}
+
+
+def bmw(values: tuple, **extra: float) -> dict[str, float]:
+    """Metrics dict from ((ade B,M,W), (fde ...), (mmade ...), (mmfde ...))."""
+    out = {}
+    for metric, triple in zip(("ade", "fde", "mmade", "mmfde"), values, strict=True):
+        for part, v in zip(("best", "median", "worst"), triple, strict=True):
+            out[f"{metric}_{part}"] = v
+    out.update(extra)
+    return out
+
+
+def write_run(
+    root: Path,
+    name: str,
+    config: dict,
+    test: dict,
+    baselines: dict | None = None,
+    timing: dict | None = None,
+) -> Path:
+    d = root / name
+    d.mkdir(parents=True)
+    timing = timing or {
+        "predictor_s": 0.006,
+        "refiner_s": 0.006,
+        "total_s": 0.012,
+        "device": "cpu",
+    }
+    (d / "metrics.json").write_text(
+        json.dumps(
+            {
+                "val": test,
+                "test": test,
+                "baselines": baselines or {},
+                "timing": timing,
+                "config": config,
+            }
+        )
+    )
+    return d
+
+
+@pytest.fixture
+def sweep(tmp_path: Path) -> Path:
+    """A multirun dir: PrediFlow (with baselines), agg=all, det, a predictor-only run, nested."""
+    root = tmp_path / "multirun"
+    write_run(
+        root,
+        "0",
+        CFG,
+        bmw(
+            PREDIFLOW,
+            apd=0.5,
+            **{
+                "fde_0.5s_best": 0.05,
+                "fde_0.5s_median": 0.10,
+                "fde_1s_median": 0.20,
+                "ade_1.0s_best": 0.07,
+                "group/handover/ade_median": 0.2,
+                "group/handover/fde_median": 0.3,
+                "group/idle/ade_median": 0.1,
+            },
+        ),
+        baselines={
+            "predictor": bmw(SWIFTDIFF),
+            "sample_mean": bmw(((0.3,) * 3,) * 4),
+            "shrink": bmw(((0.2,) * 3,) * 4, shrink_factor=0.5),
+        },
+    )
+    write_run(root, "1", {**CFG, "agg": "all"}, bmw(((0.150, 0.223, 0.416),) * 4, apd=0.9))
+    write_run(root, "2", {**CFG, "refiner": "det"}, bmw(((0.168, 0.231, 0.392),) * 4))
+    write_run(
+        root,
+        "3/nested/deeper",
+        {**CFG, "refiner": "none", "predictor": "dlow"},
+        bmw(((0.232, 0.730, 1.516),) * 4),
+        timing={"predictor_s": 0.0752, "total_s": 0.0752, "device": "cpu"},
+    )
+    return root
+
+
+@pytest.mark.parametrize(
+    ("config", "name"),
+    [
+        ({"refiner": "flow", "robot_cond": True}, "SwiftDiff + PrediFlow"),
+        ({"refiner": "flow", "robot_cond": False}, "SwiftDiff + Stoch. Refiner"),
+        ({"refiner": "det", "robot_cond": True}, "SwiftDiff + Det. Interaction-aware Refiner"),
+        ({"refiner": "det", "robot_cond": False}, "SwiftDiff + Det. Refiner"),
+        ({"refiner": "gcn", "robot_cond": False}, "SwiftDiff + GCN Refiner"),
+        ({"refiner": "gcn", "robot_cond": True}, "SwiftDiff + GCN Refiner (robot)"),
+        ({"refiner": "none", "predictor": "humanmac"}, "HumanMAC"),
+        ({"refiner": "flow", "robot_cond": True, "agg": "all"}, "SwiftDiff + PrediFlow (agg=all)"),
+    ],
+)
+def test_run_names(config: dict, name: str) -> None:
+    assert run_name({"predictor": "swiftdiff", "agg": "mean", **config}) == name
+
+
+def test_load_runs_recursive(sweep: Path) -> None:
+    runs = load_runs(sweep)
+    assert len(runs) == 4
+    assert {r.path.relative_to(sweep).as_posix() for r in runs} == {
+        "0",
+        "1",
+        "2",
+        "3/nested/deeper",
+    }
+
+
+def test_improvement_matches_paper_table1(sweep: Path) -> None:
+    table = table_improvement(group_runs(load_runs(sweep)))
+    assert isinstance(table, Table)
+    pred, ref, imp = table.rows
+    assert pred.label == "SwiftDiff" and ref.label == "SwiftDiff + PrediFlow"
+    assert imp.label == "Percentage of improvement"
+    for cell, expected in zip(imp.cells, PAPER_IMPROVEMENT, strict=True):
+        assert [round(v.mean, 3) for v in cell.values] == list(expected)
+        assert cell.bold == tuple(e > 0 for e in expected)
+    # ADE-B by hand: (0.163 - 0.159) / 0.163 * 100.
+    assert imp.cells[0].values[0].mean == pytest.approx(0.004 / 0.163 * 100)
+    md = to_markdown([table])
+    assert "**2.454%** / **10.887%** / **26.087%**" in md
+    assert "-5.936% / **9.360%** / **29.211%**" in md
+
+
+def test_improvement_from_predictor_only_run(tmp_path: Path) -> None:
+    """Without a baselines block, the predictor row comes from a refiner=none run."""
+    write_run(tmp_path, "ref", CFG, bmw(((0.15, 0.3, 0.6),) * 4))
+    write_run(tmp_path, "pred", {**CFG, "refiner": "none"}, bmw(((0.2, 0.4, 0.5),) * 4))
+    table = table_improvement(group_runs(load_runs(tmp_path)))
+    pct = [v.mean for v in table.rows[2].cells[0].values]
+    # By hand: (0.2 - 0.15) / 0.2, (0.4 - 0.3) / 0.4, (0.5 - 0.6) / 0.5.
+    assert pct == pytest.approx([25.0, 25.0, -20.0])
+
+
+def test_seeds_aggregate_to_mean_std(tmp_path: Path) -> None:
+    for seed, ade in ((0, 0.1), (1, 0.3)):
+        write_run(
+            tmp_path,
+            f"s{seed}",
+            {**CFG, "seed": seed},
+            bmw(((ade, 0.4, 0.5),) * 4),
+            baselines={"predictor": bmw(((0.4, 0.5, 0.6),) * 4)},
+        )
+    groups = group_runs(load_runs(tmp_path))
+    assert len(groups) == 1 and sorted(groups[0].seeds) == [0, 1]
+    s = groups[0].get("test/ade_best")
+    assert (s.mean, s.n) == (pytest.approx(0.2), 2)
+    assert s.std == pytest.approx(math.sqrt(0.02))  # sample std of {0.1, 0.3}
+    assert groups[0].get("test/ade_median").std == 0.0
+    md = to_markdown(build_tables(groups))
+    assert "SwiftDiff + PrediFlow (2 seeds)" in md
+    assert "0.200 ± 0.141" in md
+    assert r"0.200$\pm$0.141" in to_latex(build_tables(groups))
+
+
+def test_configs_differing_beyond_seed_get_unique_names(tmp_path: Path) -> None:
+    write_run(tmp_path, "a", CFG, bmw(((0.1,) * 3,) * 4))
+    write_run(tmp_path, "b", {**CFG, "n_steps": 4}, bmw(((0.1,) * 3,) * 4))
+    names = sorted(g.name for g in group_runs(load_runs(tmp_path)))
+    assert names == ["SwiftDiff + PrediFlow (n_steps=1)", "SwiftDiff + PrediFlow (n_steps=4)"]
+
+
+def test_comparison_and_aggregation_tables(sweep: Path) -> None:
+    items = {i.key: i for i in build_tables(group_runs(load_runs(sweep)))}
+    comp = items["comparison"]
+    labels = [r.label for r in comp.rows]
+    # Predictor runs first, then predictor rows from baselines, honest baselines, PrediFlow last.
+    assert labels == [
+        "DLow",
+        "SwiftDiff",
+        "SwiftDiff sample mean",
+        "SwiftDiff shrunk toward mean (factor 0.50)",
+        "SwiftDiff + Det. Interaction-aware Refiner",
+        "SwiftDiff + PrediFlow",
+        "SwiftDiff + PrediFlow (agg=all)",
+    ]
+    assert comp.rows[0].cells[0].values[0].mean == pytest.approx(0.0752)
+    assert comp.rows[1].cells[0].values[0].mean == pytest.approx(0.006)  # predictor_s
+    assert comp.rows[2].cells[0].values == (None,)
+    agg = items["aggregation"]
+    assert [r.cells[0].text for r in agg.rows] == [
+        "N/A",
+        "Adding individual residuals (full stochasticity)",
+        "Adding mean of residuals (robustness)",
+    ]
+    # ADE-B: agg=all (0.150) beats mean (0.159) and is bold; the predictor row is not compared.
+    assert agg.rows[1].cells[1].bold[0] and not agg.rows[2].cells[1].bold[0]
+    assert agg.columns[-1].header == "APD (m)"
+
+
+def test_events_and_horizon_tables(sweep: Path) -> None:
+    items = {i.key: i for i in build_tables(group_runs(load_runs(sweep)))}
+    ev = items["events"]
+    assert [c.header for c in ev.columns] == [
+        "handover ADE-M / FDE-M (m)",
+        "idle ADE-M / FDE-M (m)",
+    ]
+    assert [r.label for r in ev.rows] == ["SwiftDiff + PrediFlow"]
+    assert [v.mean if v else None for v in ev.rows[0].cells[1].values] == [0.1, None]
+    hz = items["horizon"]
+    assert [c.header for c in hz.columns] == [
+        "ADE@1s B/M/W (m)",
+        "FDE@0.5s B/M/W (m)",
+        "FDE@1s B/M/W (m)",
+    ]
+    fde05 = hz.rows[0].cells[1].values
+    assert [v.mean if v else None for v in fde05] == [0.05, 0.10, None]
+
+
+def test_missing_tables_are_omitted(tmp_path: Path) -> None:
+    write_run(tmp_path, "p", {**CFG, "refiner": "none"}, bmw(((0.2, 0.3, 0.4),) * 4))
+    items = build_tables(group_runs(load_runs(tmp_path)))
+    omitted = {i.key for i in items if isinstance(i, Omitted)}
+    assert omitted == {"improvement", "aggregation", "events", "horizon"}
+    md = to_markdown(items)
+    assert (
+        "Table I: percentage of improvement with the refiner: omitted (no run with refiner=flow"
+        in md
+    )
+    assert "% Table III" in to_latex(items)
+    assert "### Table II" in md
+    # A refiner run with no predictor numbers anywhere: Table I omitted, not a crash.
+    write_run(tmp_path, "r", {**CFG, "predictor": "dlow"}, bmw(((0.2,) * 3,) * 4))
+    t1 = table_improvement(group_runs(load_runs(tmp_path)))
+    assert isinstance(t1, Omitted) and "no predictor numbers" in t1.reason
+    assert isinstance(table_aggregation([]), Omitted)
+    assert all(isinstance(i, Omitted) for i in build_tables([]))
+
+
+def test_renderers(sweep: Path) -> None:
+    items = build_tables(group_runs(load_runs(sweep)))
+    tex = to_latex(items)
+    assert tex.count(r"\begin{table*}") == 5 and r"\toprule" in tex and r"\bottomrule" in tex
+    assert "Model & ADE-B/M/W (m) & FDE-B/M/W (m)" in tex
+    assert r"\textbf{2.454\%} / \textbf{10.887\%} / \textbf{26.087\%}" in tex
+    assert "0.163 / 0.248 / 0.506" in tex
+    rows = list(csv.DictReader(io.StringIO(to_csv(items))))
+    hit = [
+        r
+        for r in rows
+        if r["table"] == "improvement"
+        and r["model"] == "SwiftDiff"
+        and r["column"] == "ADE-B/M/W (m)"
+        and r["part"] == "best"
+    ]
+    assert len(hit) == 1 and float(hit[0]["mean"]) == 0.163 and hit[0]["n_seeds"] == "1"
+
+
+def test_corrupt_metrics_file(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    write_run(tmp_path, "good", CFG, bmw(((0.1,) * 3,) * 4))
+    bad = tmp_path / "bad" / "metrics.json"
+    bad.parent.mkdir()
+    bad.write_text('{"test": {"ade_best": 0.1')  # truncated mid-write
+    partial = tmp_path / "partial" / "metrics.json"
+    partial.parent.mkdir()
+    partial.write_text(json.dumps({"val": {}}))
+    with pytest.raises(MetricsFileError, match=str(bad)):
+        load_runs(tmp_path)
+    with pytest.raises(MetricsFileError, match=r"missing section\(s\) \['test', 'config'\]"):
+        load_runs(partial)
+    with caplog.at_level(logging.WARNING, logger="prediflow.report.runs"):
+        runs = load_runs(tmp_path, skip_unfinished=True)
+    assert [r.path.name for r in runs] == ["good"]
+    assert str(bad) in caplog.text and str(partial) in caplog.text
+    with pytest.raises(FileNotFoundError):
+        load_runs(tmp_path / "nope")
+
+
+def test_cli_subprocess(sweep: Path, tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    proc = subprocess.run(
+        [sys.executable, "-m", "prediflow.report", str(sweep), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "Percentage of improvement" in proc.stdout
+    for name in ("tables.md", "tables.tex", "tables.csv", "horizon.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert (out / "tables.md").read_text() == proc.stdout
+    assert (out / "horizon.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # A corrupt file: exit status 2 and the file named on stderr, no traceback.
+    (sweep / "x").mkdir()
+    (sweep / "x" / "metrics.json").write_text("not json")
+    proc = subprocess.run(
+        [sys.executable, "-m", "prediflow.report", str(sweep), "--format", "md", "--no-plot"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert str(sweep / "x" / "metrics.json") in proc.stderr and "Traceback" not in proc.stderr
