@@ -33,6 +33,9 @@ optim:
   ema_decay: null
   # Training batches used to estimate alpha (the residual scale) before training.
   alpha_batches: 8
+  # Multiplies the estimated alpha (1.0 = unit-variance residuals, the paper's choice); the
+  # alpha_depth sweep varies it.
+  alpha_scale: 1.0
 
 eval:
   # N coarse predictions per observation and M residuals per coarse prediction (paper: 50, 10).

@@ -103,8 +103,9 @@ def test_adaln_block_is_x_plus_se_at_init_and_cond_matters_after_a_step():
 
 @pytest.mark.parametrize("cond_dim", [None, 8])
 def test_se_transformer_shapes_and_layout(cond_dim):
-    net = SETransformer(n_tokens=7, dim=16, depth=3, n_heads=2, ff_dim=32, dropout=0.1,
-                        cond_dim=cond_dim)
+    net = SETransformer(
+        n_tokens=7, dim=16, depth=3, n_heads=2, ff_dim=32, dropout=0.1, cond_dim=cond_dim
+    )
     assert len(net.in_blocks) == 1 and len(net.out_blocks) == 1
     cond = None if cond_dim is None else torch.randn(2, cond_dim)
     assert net(torch.randn(2, 7, 16), cond).shape == (2, 7, 16)

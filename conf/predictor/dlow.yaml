@@ -1,13 +1,26 @@
-# DLow (Yuan & Kitani 2020): GRU CVAE, then the DLow mapping producing N diverse latent codes.
+# DLow (Yuan & Kitani 2020): GRU CVAE, then the DLow mapping producing N diverse latent codes
+# (ANCHORS.md §4). Built in stage "dlow" (what is served); training runs the stages in order.
 name: dlow
 ckpt: auto
 net:
   _target_: prediflow.models.predictors.dlow.DLow
-  nz: 128
   nk: 50
+  nz: ${size.dlow.nz}
+  rnn_dim: ${size.dlow.hidden}
+  beta: 0.1
+  lambda_v: 1000.0
+  lambda_kl: 1.0
+  lambda_j: 25.0
+  d_scale: 100.0
+  lambda_recon: 2.0
+  stage: dlow
 train:
   mode: data
-  max_epochs: 500
   lr: 1.0e-3
   warmup_frac: 0.0
   ema_decay: null
+  max_epochs: ${size.dlow.vae_epochs}
+  # Stages run in this order, each overriding the keys above (anchor: VAE Adam 1e-3, DLow 1e-4).
+  stages:
+    vae: {max_epochs: "${size.dlow.vae_epochs}", lr: 1.0e-3}
+    dlow: {max_epochs: "${size.dlow.dlow_epochs}", lr: 1.0e-4}

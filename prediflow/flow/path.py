@@ -70,7 +70,7 @@ def flow_matching_loss(u_pred: Tensor, target: Tensor) -> Tensor:
 
 
 def estimate_alpha(residuals: Tensor) -> float:
-    """Choose the residual scale ``alpha = 1 / std`` so that ``alpha * residuals`` has unit variance.
+    """Choose ``alpha = 1 / std(residuals)`` so that ``alpha * residuals`` has unit variance.
 
     The standard deviation is pooled over *all* elements (windows, coefficients and coordinates
     together, unbiased estimator), so a single scalar is returned, as in the paper.

@@ -32,6 +32,7 @@ class RefinerModule(L.LightningModule):
         lr, weight_decay, warmup_frac: AdamW and the warm-up + cosine schedule.
         ema_decay: EMA of the refiner weights used for validation/test (``None``: off).
         alpha_batches: training batches used for α.
+        alpha_scale: factor applied to the estimated α (1.0: unit-variance residuals).
         val_n, val_m, agg: sampling for the per-epoch validation metrics.
         fps, horizons: for horizon errors in validation.
         hparams: the resolved run config, saved into checkpoints.
@@ -45,6 +46,7 @@ class RefinerModule(L.LightningModule):
         warmup_frac: float = 0.1,
         ema_decay: float | None = None,
         alpha_batches: int = 8,
+        alpha_scale: float = 1.0,
         val_n: int = 10,
         val_m: int = 2,
         agg: str = "mean",
@@ -59,6 +61,7 @@ class RefinerModule(L.LightningModule):
         self.lr, self.weight_decay, self.warmup_frac = lr, weight_decay, warmup_frac
         self.ema_decay = ema_decay
         self.alpha_batches = alpha_batches
+        self.alpha_scale = alpha_scale
         self.val_n, self.val_m, self.agg = val_n, val_m, agg
         self.ema: nn.Module | None = copy.deepcopy(model.refiner) if ema_decay else None
         if self.ema is not None:
@@ -91,7 +94,7 @@ class RefinerModule(L.LightningModule):
         if alpha is None or not torch.isnan(alpha).any():
             return  # no α, or already set (resumed run)
         dm = self.trainer.datamodule
-        loader = torch.utils.data.DataLoader(dm.train_dataset(epoch=-1), batch_size=dm.batch_size)
+        loader = torch.utils.data.DataLoader(dm.train_dataset(epoch=0), batch_size=dm.batch_size)
         residuals = []
         for i, batch in enumerate(loader):
             if i >= self.alpha_batches:
@@ -99,7 +102,7 @@ class RefinerModule(L.LightningModule):
             batch = {k: v.to(self.device) if isinstance(v, Tensor) else v for k, v in batch.items()}
             f = self._features(batch)
             residuals.append(f["y"] - self._coarse(f["cond_h"]))
-        value = estimate_alpha(torch.cat(residuals))
+        value = estimate_alpha(torch.cat(residuals)) * self.alpha_scale
         refiner.set_alpha(value)
         if self.ema is not None:
             self.ema.load_state_dict(refiner.state_dict())

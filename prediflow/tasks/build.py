@@ -23,7 +23,12 @@ REFINERS = ("flow", "det", "gcn", "none")
 
 def plain(cfg: Any) -> Any:
     """OmegaConf node -> builtins (resolved); anything else unchanged."""
-    if isinstance(cfg, DictConfig) or OmegaConf.is_list(cfg):
+    if isinstance(cfg, DictConfig):
+        # A composed test config may carry the hydra node; it is not part of the run config.
+        keys = [k for k in cfg.keys() if k != "hydra"]
+        return {k: plain(cfg._get_node(k)) if OmegaConf.is_config(cfg._get_node(k))
+                else cfg[k] for k in keys}
+    if OmegaConf.is_list(cfg):
         return OmegaConf.to_container(cfg, resolve=True)
     return cfg
 

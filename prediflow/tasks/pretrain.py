@@ -85,17 +85,16 @@ def train_predictor(pcfg: dict[str, Any], cfg: DictConfig, dm: Any, out_dir: Pat
     mode = tcfg.get("mode", "data")
     if mode == "data":
         predictor = build_predictor_net(pcfg, dims)
-        stages = getattr(predictor, "training_stages", None)
-        if stages is None:
+        stages = tcfg.get("stages")
+        if not stages:
             return fit_stage(cfg, dm, predictor, tcfg, out_dir, loggers=loggers, callbacks=callbacks)
-        # Multi-stage models (DLow: VAE, then the diversity mapping on the frozen VAE).
-        for stage in stages():
-            trainee = predictor.stage_trainee(stage)
-            stage_cfg = dict(tcfg, **tcfg.get("stages", {}).get(stage, {}))
-            trained = fit_stage(cfg, dm, trainee, stage_cfg, out_dir / stage,
-                                ema_target=predictor.stage_module(stage), loggers=loggers,
+        # Multi-stage models (DLow: the VAE, then the diversity mapping on the frozen VAE).
+        for stage, overrides in stages.items():
+            predictor.set_stage(stage)
+            stage_cfg = {k: v for k, v in tcfg.items() if k != "stages"} | dict(overrides or {})
+            trained = fit_stage(cfg, dm, predictor, stage_cfg, out_dir / stage, loggers=loggers,
                                 callbacks=callbacks)
-            predictor.stage_module(stage).load_state_dict(trained.state_dict())
+            predictor.load_state_dict(trained.state_dict())
         return predictor
     if mode != "distill":
         raise ValueError(f"predictor.train.mode must be 'data' or 'distill', got {mode!r}")

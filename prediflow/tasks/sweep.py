@@ -1,14 +1,27 @@
-"""What a sweep optimises: ``cfg.optimized_metric`` read from a run's metrics (e.g. ``val/ade_median``)."""
+"""What a sweep optimises: ``cfg.optimized_metric`` read from a run's metrics.
+
+``optimized_metric`` is ``"section/name"`` (e.g. ``val/ade_median``, ``timing/predictor_s``) or a
+list of them for a multi-objective Optuna study.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, ListConfig
 
 
-def objective(cfg: DictConfig, metrics: dict[str, Any]) -> float | None:
-    """Return ``metrics[split][name]`` for ``cfg.optimized_metric = "split/name"`` (else None).
+def _lookup(metrics: dict[str, Any], key: str) -> float:
+    section, name = key.split("/", 1)
+    block = metrics.get(section)
+    if not isinstance(block, dict) or name not in block or block[name] is None:
+        have = sorted(block) if isinstance(block, dict) else []
+        raise KeyError(f"optimized_metric {key!r} not in the run's metrics; {section} has {have}")
+    return float(block[name])
+
+
+def objective(cfg: DictConfig, metrics: dict[str, Any]) -> float | list[float] | None:
+    """The value(s) a sweep minimises, or ``None`` when no ``optimized_metric`` is set.
 
     Raises:
         KeyError: the metric is not among the run's results (a typo in the sweep config).
@@ -16,9 +29,6 @@ def objective(cfg: DictConfig, metrics: dict[str, Any]) -> float | None:
     key = cfg.get("optimized_metric")
     if not key:
         return None
-    split, name = key.split("/", 1)
-    try:
-        return float(metrics[split][name])
-    except KeyError as err:
-        have = sorted(metrics.get(split, {})) if isinstance(metrics.get(split), dict) else []
-        raise KeyError(f"optimized_metric={key!r} not in the run's metrics; {split} has {have}") from err
+    if isinstance(key, ListConfig | list | tuple):
+        return [_lookup(metrics, str(k)) for k in key]
+    return _lookup(metrics, str(key))

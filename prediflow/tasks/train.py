@@ -103,7 +103,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         module = RefinerModule(
             model, lr=float(cfg.optim.lr), weight_decay=float(cfg.optim.weight_decay),
             warmup_frac=float(cfg.optim.warmup_frac), ema_decay=cfg.optim.ema_decay,
-            alpha_batches=int(cfg.optim.alpha_batches), val_n=int(cfg.eval.val_n),
+            alpha_batches=int(cfg.optim.alpha_batches),
+            alpha_scale=float(cfg.optim.get("alpha_scale", 1.0)), val_n=int(cfg.eval.val_n),
             val_m=int(cfg.eval.val_m), agg=str(cfg.agg), fps=dm.fps,
             horizons=tuple(cfg.eval.horizons), hparams=plain(cfg),
         )

@@ -149,7 +149,9 @@ class Distiller(nn.Module):
         if stage not in {"one_step_teacher", "student"}:
             raise ValueError(f"stage must be 'one_step_teacher' or 'student', got {stage!r}")
         self.student = student
-        self.teacher = teacher if isinstance(teacher, FrozenPredictor) else FrozenPredictor(teacher)
+        self.teacher = (
+            teacher if isinstance(teacher, FrozenPredictor) else FrozenPredictor(teacher)
+        )
         self.stage = stage
 
     def loss(self, x_full: Tensor, generator: torch.Generator | None = None) -> Tensor:

@@ -283,7 +283,9 @@ class DLow(Predictor):
             return self.vae.vae_loss(hist, y, self.beta, self.lambda_v, generator)
         return self.dlow_loss(hist, y, generator)
 
-    def dlow_loss(self, hist: Tensor, y: Tensor, generator: torch.Generator | None = None) -> Tensor:
+    def dlow_loss(
+        self, hist: Tensor, y: Tensor, generator: torch.Generator | None = None
+    ) -> Tensor:
         """The DLow mapping loss for histories (B, T_o, D) and futures (B, T_p, D).
 
         Returns:

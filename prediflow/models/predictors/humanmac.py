@@ -3,13 +3,13 @@
 Differences from TransFusion (ANCHORS.md §3.2): no condition token, the condition enters every
 sub-layer through a "StylizationBlock", and the U-skips are additive. For ``x_t`` (B, L, D)::
 
-    emb = TimestepEmbedding(t) + Linear(L*D -> H)(flatten(cond))           # (B, H)
-    h   = Linear(D -> H)(x_t) + pos                                         # (B, L, H), pos ~ randn
-    block(h):  h = h + Style(Attn(LN(h)), emb)                              # pre-LN attention
-               h = h + Style(FFN(h), emb)                                   # FFN without pre-norm
-    Style(y, emb) = Linear0(Dropout(SiLU(LN(y) * (1 + scale) + shift)))    # (scale, shift) from
-                                                                            # Linear(SiLU(emb))
-    eps = Linear0(H -> D)(h)                                                # on all L tokens
+    emb = TimestepEmbedding(t) + Linear(L*D -> H)(flatten(cond))         # (B, H)
+    h   = Linear(D -> H)(x_t) + pos                                       # (B, L, H), randn pos
+    block(h):  h = h + Style(Attn(LN(h)), emb)                            # pre-LN attention
+               h = h + Style(FFN(h), emb)                                 # FFN without pre-norm
+    Style(y, emb) = Linear0(Dropout(SiLU(LN(y) * (1 + scale) + shift)))  # (scale, shift) from
+                                                                          # Linear(SiLU(emb))
+    eps = Linear0(H -> D)(h)                                              # on all L tokens
 
 ``Linear0`` is zero-initialised (the style output, the FFN's second Linear and the head). Unlike
 DiT's adaLN-Zero, the modulation acts on the sub-layer *output* and has no gate. U-skips: the
@@ -186,6 +186,4 @@ class HumanMAC(DiffusionPredictor):
         p_uncond: float = 0.2,
     ) -> None:
         net = HumanMACNet(3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout)
-        super().__init__(
-            net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond
-        )
+        super().__init__(net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond)

@@ -1,4 +1,6 @@
-"""TransFusion (Tian et al. 2024): SE-Transformer ε-model on DCT coefficients, "conditions as tokens".
+"""TransFusion (Tian et al. 2024): an SE-Transformer ε-model on DCT coefficients.
+
+"Conditions as tokens": the observation enters as one extra token.
 
 ε-model (ANCHORS.md §2.2), for ``x_t`` (B, L, D), timestep ``t`` (B,) and condition (B, L, D)::
 
@@ -132,9 +134,7 @@ class TransFusion(DiffusionPredictor):
         net = TransFusionNet(
             3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout, se_reduction
         )
-        super().__init__(
-            net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond
-        )
+        super().__init__(net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond)
         self.one_step = one_step
         self.t_star = self.diffusion.last_timestep(one_step_ddim_steps)
 

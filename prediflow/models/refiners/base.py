@@ -93,7 +93,7 @@ class InteractionSETransformerNet(nn.Module):
         self.initialize_weights()
 
     def initialize_weights(self) -> None:
-        """N(0, 1) positional embedding (TransFusion); zero output head so the output starts at 0."""
+        """Draw the positional embedding from N(0, 1) (TransFusion); zero the output head."""
         nn.init.normal_(self.pos_embed)
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
@@ -183,7 +183,9 @@ class Refiner(nn.Module, ABC):
             raise ValueError("cond_r was given but this refiner has robot_dim=None")
         if Dr is not None:
             if cond_r is None:
-                raise ValueError(f"this refiner has robot_dim={Dr} and needs cond_r (B, {L}, {Dr})")
+                raise ValueError(
+                    f"this refiner has robot_dim={Dr} and needs cond_r (B, {L}, {Dr})"
+                )
             if cond_r.shape != (cond_h.shape[0], L, Dr):
                 raise ValueError(
                     f"cond_r must be ({cond_h.shape[0]}, {L}, {Dr}), got {tuple(cond_r.shape)}"

@@ -43,7 +43,15 @@ class DeterministicRefiner(RegressionRefiner):
     ) -> None:
         super().__init__(n_coeffs, dim, robot_dim)
         self.net = InteractionSETransformerNet(
-            n_coeffs, dim, robot_dim, latent, depth, n_heads, ff_dim, dropout, se_reduction,
+            n_coeffs,
+            dim,
+            robot_dim,
+            latent=latent,
+            depth=depth,
+            n_heads=n_heads,
+            ff_dim=ff_dim,
+            dropout=dropout,
+            se_reduction=se_reduction,
             use_time=False,
         )
 

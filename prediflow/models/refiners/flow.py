@@ -72,8 +72,17 @@ class FlowRefiner(Refiner):
             raise ValueError(f"solver must be one of {METHODS}, got {solver!r}")
         self.n_steps, self.solver = n_steps, solver
         self.net = InteractionSETransformerNet(
-            n_coeffs, dim, robot_dim, latent, depth, n_heads, ff_dim, dropout, se_reduction,
-            t_scale, use_time=True,
+            n_coeffs,
+            dim,
+            robot_dim,
+            latent=latent,
+            depth=depth,
+            n_heads=n_heads,
+            ff_dim=ff_dim,
+            dropout=dropout,
+            se_reduction=se_reduction,
+            t_scale=t_scale,
+            use_time=True,
         )
 
     def velocity(
@@ -87,8 +96,9 @@ class FlowRefiner(Refiner):
         x0 = torch.randn_like(x1)  # (B, L, D) source noise
         t = torch.rand(x1.shape[0], dtype=x1.dtype, device=x1.device)  # (B,)
         path = sample_path(x1, x0, t)
-        return flow_matching_loss(self.velocity(path.x_t, t, y_init, cond_h, cond_r),
-                                  path.target_velocity)
+        return flow_matching_loss(
+            self.velocity(path.x_t, t, y_init, cond_h, cond_r), path.target_velocity
+        )
 
     def _sample_residuals(self, y_init, cond_h, cond_r, m, alpha, generator):
         Bn, L, D = y_init.shape

@@ -72,8 +72,8 @@ class GCNRefiner(RegressionRefiner):
     """Deterministic GCN refiner regressing ``alpha dY`` (MotionDiff's refiner, adapted).
 
     Nodes are coordinates: the D = 3J human coordinates, plus the Dr robot coordinates when
-    ``robot_dim`` is set. A human node's features are its L DCT coefficients in ``y_init``, followed
-    (``use_history=True``) by its L coefficients in ``cond_h``; a robot node's are its L
+    ``robot_dim`` is set. A human node's features are its L DCT coefficients in ``y_init``,
+    followed (``use_history=True``) by its L coefficients in ``cond_h``; a robot node's are its L
     coefficients in ``cond_r``, twice (its only trajectory is the padded observation, which plays
     both roles). The output keeps the human nodes: ``alpha dY = gamma GCN(.)[:D]^T`` (B, L, D).
 

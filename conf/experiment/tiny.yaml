@@ -1,0 +1,31 @@
+# @package _global_
+# Seconds-long smoke configuration (tests, CI): tiny data, tiny models, one epoch.
+defaults:
+  - override /data: hrc_sim_tiny
+  - override /size: tiny
+  - override /trainer: cpu
+  - override /logger: csv
+  - override /callbacks: none
+
+data:
+  samples_per_epoch: 64
+  batch_size: 32
+  eval_batch_size: 16
+  max_eval_windows: 12
+
+trainer:
+  max_epochs: 1
+  log_every_n_steps: 1
+  enable_progress_bar: false
+
+optim:
+  alpha_batches: 1
+
+eval:
+  n: 4
+  m: 2
+  val_n: 2
+  val_m: 2
+  timing_warmup: 1
+  timing_runs: 2
+  shrink_grid: [0.0, 0.5, 1.0]

@@ -1,0 +1,27 @@
+# @package _global_
+# Bayesian optimisation of the SwiftDiff student (depth, width, learning rate) for accuracy and
+# measured inference time, as a multi-objective study (Pareto front of val median ADE vs. the
+# time of 1 observation -> 50 predictions).
+#   python pretrain.py -m hparams_search=swiftdiff_optuna experiment=cpu
+# Stored in sqlite: rerunning the same command resumes the study after an interruption.
+defaults:
+  - override /hydra/sweeper: optuna
+  - override /hydra/sweeper/sampler: tpe
+
+optimized_metric: [val/ade_median, timing/predictor_s]
+
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    storage: sqlite:///${paths.cache_dir}/optuna.db
+    study_name: swiftdiff_student
+    n_jobs: 1
+    direction: [minimize, minimize]
+    n_trials: 8
+    sampler:
+      seed: ${seed}
+      n_startup_trials: 3
+    params:
+      size.swiftdiff.depth: choice(1, 2, 3, 4, 6)
+      size.swiftdiff.latent: choice(64, 128, 256)
+      predictor.train.lr: tag(log, interval(1e-4, 3e-3))
