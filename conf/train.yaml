@@ -14,6 +14,12 @@ defaults:
   - size: paper
   - experiment: null
   - hparams_search: null
+  - sweep: null
+
+# Table sweeps live in sweeps/sweep/ (python train.py -m sweep=refiners).
+hydra:
+  searchpath:
+    - file://sweeps
 
 task_name: train
 seed: 0

@@ -16,6 +16,7 @@ obs_seconds: 0.5
 pred_seconds: 2.0
 n_dct: 20
 n_joints: 34
+robot_links: null
 n_keypoints: 24
 stride_seconds: 0.25
 samples_per_epoch: 20000

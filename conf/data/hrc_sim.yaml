@@ -17,8 +17,11 @@ fps: 60.0
 obs_seconds: 0.5
 pred_seconds: 2.0
 n_dct: 20
-n_joints: 21
-n_keypoints: 7
+n_joints: 24
+n_keypoints: 8
+# Robot link segments between keypoints for the penetration rate: "chain" joins consecutive
+# keypoints (base -> ... -> tool tip), or give a list of index pairs.
+robot_links: chain
 stride_seconds: 0.5
 samples_per_epoch: 50000
 batch_size: 64

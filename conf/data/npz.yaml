@@ -12,6 +12,7 @@ obs_seconds: 0.5
 pred_seconds: 2.0
 n_dct: 20
 n_joints: null
+robot_links: null
 n_keypoints: null
 stride_seconds: 0.5
 samples_per_epoch: 50000

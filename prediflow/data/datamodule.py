@@ -76,6 +76,8 @@ class HRCDataModule(L.LightningDataModule):
         n_dct: L, DCT coefficients kept (paper: 20).
         n_joints / n_keypoints: J and K the config promises (checked against the trials;
             ``n_keypoints`` null for data without a robot stream).
+        robot_links: keypoint index pairs forming the robot's link segments (penetration metric),
+            ``"chain"`` for consecutive keypoints, or ``None``.
         stride_seconds: stride of the fixed val/test windows.
         samples_per_epoch: random training windows per epoch (paper: 50,000).
         batch_size / eval_batch_size / num_workers: loader settings.
@@ -97,6 +99,7 @@ class HRCDataModule(L.LightningDataModule):
         n_dct: int = 20,
         n_joints: int | None = None,
         n_keypoints: int | None = None,
+        robot_links: str | list[list[int]] | None = None,
         stride_seconds: float = 0.5,
         samples_per_epoch: int = 50_000,
         batch_size: int = 64,
@@ -117,6 +120,7 @@ class HRCDataModule(L.LightningDataModule):
         self.n_dct = int(n_dct)
         self.expected_joints = n_joints
         self.expected_keypoints = n_keypoints
+        self._robot_links = robot_links
         self.stride = max(int(round(stride_seconds * fps)), 1)
         self.samples_per_epoch = int(samples_per_epoch)
         self.batch_size = int(batch_size)
@@ -181,6 +185,20 @@ class HRCDataModule(L.LightningDataModule):
     def has_robot(self) -> bool:
         """Whether every trial carries a robot/partner keypoint stream."""
         return all(t.robot is not None for t in self.trials["train"])
+
+    @property
+    def robot_links(self) -> list[tuple[int, int]] | None:
+        """Robot link segments as keypoint index pairs (``None``: unknown or no robot)."""
+        if self._robot_links is None or not self.has_robot:
+            return None
+        K = self.trials["train"][0].robot.shape[1]
+        if self._robot_links == "chain":
+            return [(k, k + 1) for k in range(K - 1)]
+        links = [(int(a), int(b)) for a, b in self._robot_links]
+        bad = [p for p in links if not (0 <= p[0] < K and 0 <= p[1] < K)]
+        if bad:
+            raise ValueError(f"data.robot_links {bad} index keypoints outside [0, {K})")
+        return links
 
     @property
     def n_joints(self) -> int:

@@ -46,9 +46,7 @@ def evaluate_model(
 ) -> dict[str, Any]:
     """Evaluate on val and test, tune the shrinkage baseline on val, time the pipeline."""
     ev = cfg.eval
-    links = None
-    if dm.has_robot:
-        links = [tuple(p) for p in dm.trials["train"][0].meta.get("robot_links", [])] or None
+    links = dm.robot_links
     kwargs = dict(
         n=n, m=m, agg=agg, horizons=tuple(ev.horizons), penetration_radius=float(ev.penetration_radius),
         robot_links=links, shrink_grid=tuple(ev.shrink_grid), seed=int(cfg.seed),

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
-from prediflow.data.sim.signals import Track
+from prediflow.data.sim.signals import Track, smooth_noise
 from prediflow.data.sim.skeleton import JOINT, JOINT_NAMES, Subject
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -142,7 +142,12 @@ class HumanScript:
 
 
 def synthesize_pose(
-    subject: Subject, script: HumanScript, robot_tip: np.ndarray, n_frames: int, fps: float
+    subject: Subject,
+    script: HumanScript,
+    robot_tip: np.ndarray,
+    n_frames: int,
+    fps: float,
+    rng: np.random.Generator,
 ) -> np.ndarray:
     """Render the person's joints for every frame.
 
@@ -152,6 +157,7 @@ def synthesize_pose(
         robot_tip: (T, 3) robot tool-tip positions (gaze target when ``gaze_robot`` is 1).
         n_frames: T.
         fps: frame rate.
+        rng: source of the slow postural sway (hands, lean, facing).
 
     Returns:
         (T, J, 3) joint positions (no sensor noise), J = 24 in ``JOINT_NAMES`` order.
@@ -160,8 +166,10 @@ def synthesize_pose(
     T = n_frames
     hand_t = {s: script.hand[s].render(T, fps) for s in ("l", "r")}  # (T, 3)
     foot = {s: script.foot[s].render(T, fps) for s in ("l", "r")}  # (T, 3)
-    yaw0 = script.yaw.render(T, fps)[:, 0]
-    lean_extra = script.lean.render(T, fps)[:, 0]
+    for s in ("l", "r"):  # slow sway of the hands around their targets
+        hand_t[s] += smooth_noise(T, 3, 0.3 * fps, 0.4 * subject.fidget, rng)
+    yaw0 = script.yaw.render(T, fps)[:, 0] + smooth_noise(T, 1, 1.0 * fps, 0.03, rng)[:, 0]
+    lean_extra = script.lean.render(T, fps)[:, 0] + smooth_noise(T, 1, 1.0 * fps, 0.02, rng)[:, 0]
     focus = script.focus.render(T, fps)
     w_gaze = np.clip(script.gaze_robot.render(T, fps), 0.0, 1.0)  # (T, 1)
     feet_mid = (foot["l"][:, :2] + foot["r"][:, :2]) / 2  # (T, 2)
@@ -184,15 +192,12 @@ def synthesize_pose(
         fwd = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(T)], -1)
         pelvis_xy = feet_mid + fwd[:, :2] * (0.02 - 0.14 * np.sin(np.maximum(lean, 0.0)))[:, None]
         R_p = _rz(yaw)
-        hips = {}
         z_hip = []
         leg = 0.975 * (b["thigh"] + b["shank"])
         for s, sgn in (("l", 1.0), ("r", -1.0)):
-            off = _rot(R_p, [0.0, sgn * b["pelvis_hip_w"], 0.0])
-            hxy = pelvis_xy + off[:, :2]
+            hxy = pelvis_xy + _rot(R_p, [0.0, sgn * b["pelvis_hip_w"], 0.0])[:, :2]
             horiz2 = np.sum((hxy - foot[s][:, :2]) ** 2, -1)
             z_hip.append(foot[s][:, 2] + np.sqrt(np.maximum(leg**2 - horiz2, 0.01)))
-            hips[s] = off
         zh = _softmin(z_hip[0], z_hip[1]) - 0.03 * np.sin(np.maximum(lean, 0.0))
         pelvis = np.concatenate([pelvis_xy, (zh + b["pelvis_hip_h"])[:, None]], -1)
         R_s = _rz(yaw + 0.4 * twist) @ _ry(0.45 * lean)
@@ -221,7 +226,7 @@ def synthesize_pose(
     first = np.where(ok.any(-1), ok.argmax(-1), len(grid) - 1)
     prev = np.maximum(first - 1, 0)
     e0, e1 = excess[np.arange(T), prev], excess[np.arange(T), first]
-    frac = np.where(first > 0, np.clip(e0 / np.maximum(e0 - e1, 1e-9), 0, 1), 1.0)
+    frac = np.where((first > 0) & ok.any(-1), np.clip(e0 / np.maximum(e0 - e1, 1e-9), 0, 1), 1.0)
     need = grid[prev] + frac * (grid[first] - grid[prev])
     lean = np.maximum(base, need + 0.04)
     lean = maximum_filter1d(lean, int(0.3 * fps) | 1)

@@ -1,0 +1,57 @@
+"""Every config composes; the six refiner x robot_cond combinations instantiate; bad configs fail."""
+
+from __future__ import annotations
+
+import pytest
+from hydra.utils import instantiate
+
+from prediflow.tasks.build import build_refiner_net, check_run_config
+from tests.conftest import CONF, compose_cfg, tiny_overrides
+
+COMBOS = [(r, c) for r in ("flow", "det", "gcn") for c in (True, False)]
+
+
+@pytest.mark.parametrize("experiment", sorted(p.stem for p in (CONF / "experiment").glob("*.yaml")))
+@pytest.mark.parametrize("task", ["train", "pretrain"])
+def test_every_experiment_composes(task: str, experiment: str, tmp_path) -> None:
+    cfg = compose_cfg(task, [f"experiment={experiment}", f"paths.output_dir={tmp_path}"])
+    assert cfg.data.n_dct == 20
+    assert cfg.predictor.net._target_.startswith("prediflow.models.predictors.")
+
+
+@pytest.mark.parametrize("predictor", ["swiftdiff", "transfusion", "humanmac", "dlow"])
+def test_every_predictor_composes_and_builds(predictor: str, tmp_path) -> None:
+    from prediflow.tasks.build import build_predictor_net
+
+    cfg = compose_cfg("pretrain", [f"predictor={predictor}", "experiment=tiny",
+                                   f"paths.output_dir={tmp_path}"])
+    net = build_predictor_net(cfg.predictor, {"t_obs": 30, "t_pred": 120, "n_coeffs": 20,
+                                              "n_joints": 21})
+    assert net.dim == 63
+
+
+@pytest.mark.parametrize(("refiner", "robot_cond"), COMBOS)
+def test_six_combinations_instantiate(refiner: str, robot_cond: bool, tmp_path) -> None:
+    cfg = compose_cfg("train", [*tiny_overrides(tmp_path, tmp_path / "c"), f"refiner={refiner}",
+                                f"robot_cond={robot_cond}"])
+    check_run_config(cfg)
+    dims = {"t_obs": 30, "t_pred": 120, "n_coeffs": 20, "n_joints": 24, "n_keypoints": 8}
+    net = build_refiner_net(cfg.refiner, dims, robot_cond)
+    assert (net.robot_dim is not None) == robot_cond
+    trainer = instantiate(cfg.trainer, logger=False)
+    assert trainer.max_epochs == 1
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["data=bvh", "robot_cond=true"], "no robot/partner stream"),
+        (["eval.n=0"], "eval.n must be >= 1"),
+        (["eval.m=0"], "eval.m must be >= 1"),
+        (["agg=median"], "agg must be"),
+    ],
+)
+def test_bad_configs_fail_early(overrides: list[str], message: str, tmp_path) -> None:
+    cfg = compose_cfg("train", [*tiny_overrides(tmp_path, tmp_path / "c"), *overrides])
+    with pytest.raises(ValueError, match=message):
+        check_run_config(cfg)

@@ -1,0 +1,33 @@
+"""Each predictor of the zoo trains (one batch) and evaluates through ``pretrain.run``."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from prediflow.lit.checkpoints import load_model_file
+from tests.conftest import compose_cfg, tiny_overrides
+
+
+@pytest.mark.parametrize("predictor", ["transfusion", "humanmac", "dlow", "swiftdiff"])
+def test_pretrain_fast_dev_run(predictor: str, tmp_path, cache_dir) -> None:
+    from prediflow.tasks.pretrain import run
+
+    cfg = compose_cfg("pretrain", [*tiny_overrides(tmp_path, cache_dir / predictor),
+                                   f"predictor={predictor}", "+trainer.fast_dev_run=true"])
+    metrics, _ = run(cfg)
+    assert metrics["config"]["predictor"] == predictor
+    blob = load_model_file(tmp_path / "checkpoints" / "predictor.pt")
+    assert blob["kind"] == "predictor" and blob["config"]["predictor"]["name"] == predictor
+
+
+def test_pretrain_writes_metrics_schema(tmp_path, cache_dir) -> None:
+    from prediflow.tasks.pretrain import run
+
+    cfg = compose_cfg("pretrain", [*tiny_overrides(tmp_path, cache_dir), "predictor=transfusion"])
+    run(cfg)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["config"]["refiner"] == "none" and m["config"]["predictor"] == "transfusion"
+    assert {"predictor_s", "device"} <= set(m["timing"])
+    assert m["test"]["ade_best"] <= m["test"]["ade_median"] <= m["test"]["ade_worst"]
