@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-all lint format clean-venv
+.PHONY: run test test-fast lint format
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -14,14 +14,21 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
+# The main job, end to end on the embedded simulated study (no download, no account, no GPU):
+# dataset summary, then the default run (SwiftDiff distilled from TransFusion, then the PrediFlow
+# refiner with robot conditioning, CPU recipe), then its tables.
+RUN_DIR ?= outputs/main
 run: $(STAMP)
-	WANDB_MODE=offline $(BIN)/python run_all.py
+	WANDB_MODE=offline $(BIN)/python -m prediflow.data.describe data=hrc_sim
+	WANDB_MODE=offline $(BIN)/python train.py experiment=cpu hydra.run.dir=$(RUN_DIR)
+	$(BIN)/python -m prediflow.report $(RUN_DIR)
 
+# Every test that needs no GPU, the slow end-to-end ones included (a few minutes on 2 cores).
 test: $(STAMP)
-	WANDB_MODE=offline $(BIN)/python -m pytest -m "not slow and not gpu" -q
-
-test-all: $(STAMP)
 	WANDB_MODE=offline $(BIN)/python -m pytest -m "not gpu" -q
+
+test-fast: $(STAMP)
+	WANDB_MODE=offline $(BIN)/python -m pytest -m "not slow and not gpu" -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check prediflow tests && $(BIN)/ruff format --check prediflow tests

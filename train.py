@@ -7,8 +7,8 @@ from omegaconf import DictConfig
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
 def main(cfg: DictConfig) -> float | None:
     """Run the train task; return the value an Optuna sweep optimises (if configured)."""
-    from prediflow.tasks.train import run
     from prediflow.tasks.sweep import objective
+    from prediflow.tasks.train import run
 
     metrics, _ = run(cfg)
     return objective(cfg, metrics)

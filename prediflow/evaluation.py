@@ -30,7 +30,9 @@ from prediflow.pipeline import PrediFlow
 log = logging.getLogger(__name__)
 
 
-def _metrics(dm: Any, fps: float, horizons: Sequence[float], radius: float, links: Any) -> MotionMetrics:
+def _metrics(
+    dm: Any, fps: float, horizons: Sequence[float], radius: float, links: Any
+) -> MotionMetrics:
     return MotionMetrics(
         fps=fps,
         horizons_s=tuple(horizons),
@@ -86,19 +88,27 @@ def evaluate_split(
     names = ["model", "predictor", "sample_mean", *[f"shrink@{lam:g}" for lam in shrink_grid]]
     if model.refiner is None:
         names.remove("model")
-    meters = {k: _metrics(dm, fps, horizons, penetration_radius, robot_links if use_robot else None)
-              for k in names}
+    meters = {
+        k: _metrics(dm, fps, horizons, penetration_radius, robot_links if use_robot else None)
+        for k in names
+    }
     gen = torch.Generator(device=device).manual_seed(seed)
     spread_num, spread_den = 0.0, 0.0
-    columns = (TextColumn(f"eval {split}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-               TimeElapsedColumn())
+    columns = (
+        TextColumn(f"eval {split}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+    )
     with Progress(*columns, disable=not progress, transient=True) as bar:
         task = bar.add_task(split, total=len(ds))
         for lo in range(0, len(ds), batch_size):
             idx = list(range(lo, min(lo + batch_size, len(ds))))
             items = [ds[i] for i in idx]
             human = torch.stack([it["human"] for it in items]).to(device)  # (B, T, J, 3)
-            robot = torch.stack([it["robot"] for it in items]).to(device) if ds.with_robot else None
+            robot = (
+                torch.stack([it["robot"] for it in items]).to(device) if ds.with_robot else None
+            )
             J = human.shape[2]
             gt = human[:, t_obs:]  # (B, T_p, J, 3)
             mm_gt = [futures[torch.as_tensor(mm_index[i])].to(device) for i in idx]
@@ -119,7 +129,9 @@ def evaluate_split(
                 cond_h, cond_r = model.conditions(human, robot)
                 res = refine_residuals(y_init, cond_h, cond_r, m=m, generator=gen)  # (B,N,M,L,D)
                 centre = res.mean(dim=2, keepdim=True)
-                spread_num += (res - centre).pow(2).sum(dim=(-2, -1)).mean(dim=2).sqrt().sum().item()
+                spread_num += (
+                    (res - centre).pow(2).sum(dim=(-2, -1)).mean(dim=2).sqrt().sum().item()
+                )
                 spread_den += centre.pow(2).sum(dim=(-2, -1)).sqrt().sum().item()
             bar.advance(task, len(idx))
     out = {k: _floats(v.compute()) for k, v in meters.items()}
@@ -165,12 +177,15 @@ def time_pipeline(
     if model.refiner is not None:
         y_init = model.predictor.sample(cond_h, n)
         ref = time_inference(
-            lambda: model.refiner.refine(y_init, cond_h, cond_r, m=m, agg=agg), device, n_warmup,
+            lambda: model.refiner.refine(y_init, cond_h, cond_r, m=m, agg=agg),
+            device,
+            n_warmup,
             n_runs,
         )
         out["refiner_s"] = ref["mean_s"]
-    total = time_inference(lambda: model.predict(human, robot, n=n, m=m, agg=agg), device,
-                           n_warmup, n_runs)
+    total = time_inference(
+        lambda: model.predict(human, robot, n=n, m=m, agg=agg), device, n_warmup, n_runs
+    )
     out["total_s"] = total["mean_s"]
     out["total_std_s"] = total["std_s"]
     return out

@@ -151,7 +151,9 @@ class PrediFlow(nn.Module):
         return out[0] if single else out
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, map_location: str | torch.device = "cpu") -> PrediFlow:
+    def from_checkpoint(
+        cls, path: str | Path, map_location: str | torch.device = "cpu"
+    ) -> PrediFlow:
         """Rebuild a trained pipeline from a refiner-run checkpoint (``weights_only=True``)."""
         from prediflow.lit.checkpoints import load_pipeline
 
@@ -185,7 +187,9 @@ class StreamingPredictor:
             self._robot.append(robot)
         if not self.ready:
             return None
-        robot_obs = torch.stack(list(self._robot)) if len(self._robot) == self.model.t_obs else None
+        robot_obs = (
+            torch.stack(list(self._robot)) if len(self._robot) == self.model.t_obs else None
+        )
         return self.model.predict(
             torch.stack(list(self._human)), robot_obs, n=self.n, m=self.m, agg=self.agg
         )

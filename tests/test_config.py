@@ -1,4 +1,4 @@
-"""Every config composes; the six refiner x robot_cond combinations instantiate; bad configs fail."""
+"""Every config composes; the six refiner x robot_cond combos instantiate; bad configs fail."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from tests.conftest import CONF, compose_cfg, tiny_overrides
 COMBOS = [(r, c) for r in ("flow", "det", "gcn") for c in (True, False)]
 
 
-@pytest.mark.parametrize("experiment", sorted(p.stem for p in (CONF / "experiment").glob("*.yaml")))
+@pytest.mark.parametrize(
+    "experiment", sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
+)
 @pytest.mark.parametrize("task", ["train", "pretrain"])
 def test_every_experiment_composes(task: str, experiment: str, tmp_path) -> None:
     cfg = compose_cfg(task, [f"experiment={experiment}", f"paths.output_dir={tmp_path}"])
@@ -23,17 +25,25 @@ def test_every_experiment_composes(task: str, experiment: str, tmp_path) -> None
 def test_every_predictor_composes_and_builds(predictor: str, tmp_path) -> None:
     from prediflow.tasks.build import build_predictor_net
 
-    cfg = compose_cfg("pretrain", [f"predictor={predictor}", "experiment=tiny",
-                                   f"paths.output_dir={tmp_path}"])
-    net = build_predictor_net(cfg.predictor, {"t_obs": 30, "t_pred": 120, "n_coeffs": 20,
-                                              "n_joints": 21})
+    cfg = compose_cfg(
+        "pretrain", [f"predictor={predictor}", "experiment=tiny", f"paths.output_dir={tmp_path}"]
+    )
+    net = build_predictor_net(
+        cfg.predictor, {"t_obs": 30, "t_pred": 120, "n_coeffs": 20, "n_joints": 21}
+    )
     assert net.dim == 63
 
 
 @pytest.mark.parametrize(("refiner", "robot_cond"), COMBOS)
 def test_six_combinations_instantiate(refiner: str, robot_cond: bool, tmp_path) -> None:
-    cfg = compose_cfg("train", [*tiny_overrides(tmp_path, tmp_path / "c"), f"refiner={refiner}",
-                                f"robot_cond={robot_cond}"])
+    cfg = compose_cfg(
+        "train",
+        [
+            *tiny_overrides(tmp_path, tmp_path / "c"),
+            f"refiner={refiner}",
+            f"robot_cond={robot_cond}",
+        ],
+    )
     check_run_config(cfg)
     dims = {"t_obs": 30, "t_pred": 120, "n_coeffs": 20, "n_joints": 24, "n_keypoints": 8}
     net = build_refiner_net(cfg.refiner, dims, robot_cond)

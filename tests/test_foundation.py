@@ -95,7 +95,7 @@ def test_windows_never_straddle_trials() -> None:
     assert set(fixed[:, 0].tolist()) == {0, 1}  # trial c is too short
     rnd = random_windows(trials, 150, 2000, np.random.default_rng(0))
     for ti, s in rnd:
-        assert 0 <= s and s + 150 <= trials[ti].n_frames
+        assert s >= 0 and s + 150 <= trials[ti].n_frames
     # uniform over valid starts: trial b has 151 of the 162 valid starts
     share_b = (rnd[:, 0] == 1).mean()
     assert abs(share_b - 151 / 162) < 0.03

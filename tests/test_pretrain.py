@@ -14,8 +14,14 @@ from tests.conftest import compose_cfg, tiny_overrides
 def test_pretrain_fast_dev_run(predictor: str, tmp_path, cache_dir) -> None:
     from prediflow.tasks.pretrain import run
 
-    cfg = compose_cfg("pretrain", [*tiny_overrides(tmp_path, cache_dir / predictor),
-                                   f"predictor={predictor}", "+trainer.fast_dev_run=true"])
+    cfg = compose_cfg(
+        "pretrain",
+        [
+            *tiny_overrides(tmp_path, cache_dir / predictor),
+            f"predictor={predictor}",
+            "+trainer.fast_dev_run=true",
+        ],
+    )
     metrics, _ = run(cfg)
     assert metrics["config"]["predictor"] == predictor
     blob = load_model_file(tmp_path / "checkpoints" / "predictor.pt")

@@ -21,8 +21,9 @@ def run_train(tmp_path, cache_dir, *extra: str):
 
 @pytest.mark.parametrize("refiner", ["flow", "det", "gcn"])
 def test_fast_dev_run_each_refiner(refiner: str, tmp_path, cache_dir) -> None:
-    metrics, objects = run_train(tmp_path, cache_dir, f"refiner={refiner}",
-                                 "+trainer.fast_dev_run=true")
+    metrics, objects = run_train(
+        tmp_path, cache_dir, f"refiner={refiner}", "+trainer.fast_dev_run=true"
+    )
     assert metrics["fast_dev_run"] and metrics["config"]["refiner"] == refiner
     loss = objects["trainer"].callback_metrics["train/loss_step"]
     assert torch.isfinite(loss)
@@ -35,8 +36,16 @@ def test_train_evaluate_and_reload(tmp_path, cache_dir) -> None:
     metrics, objects = run_train(tmp_path, cache_dir, "refiner=flow")
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
     for split in ("val", "test"):
-        for key in ("ade_best", "ade_median", "ade_worst", "fde_best", "mmade_median",
-                    "mmfde_worst", "apd", "fde_1s_median"):
+        for key in (
+            "ade_best",
+            "ade_median",
+            "ade_worst",
+            "fde_best",
+            "mmade_median",
+            "mmfde_worst",
+            "apd",
+            "fde_1s_median",
+        ):
             assert key in on_disk[split], (split, key)
             assert on_disk[split][key] >= 0
     assert set(on_disk["timing"]) >= {"predictor_s", "refiner_s", "total_s", "device"}
@@ -57,7 +66,8 @@ def test_train_evaluate_and_reload(tmp_path, cache_dir) -> None:
     gen = lambda: torch.Generator().manual_seed(3)  # noqa: E731
     a = model.predict(human, robot, n=4, m=2, generator=gen())
     b = PrediFlow.from_checkpoint(tmp_path / "checkpoints" / "prediflow.pt").predict(
-        human, robot, n=4, m=2, generator=gen())
+        human, robot, n=4, m=2, generator=gen()
+    )
     assert torch.equal(a, b)
     # Streaming: nothing until T_o frames arrived, then predictions.
     stream = StreamingPredictor(model, n=3, m=2)
@@ -87,8 +97,13 @@ def test_predictor_from_other_data_is_refused(tmp_path, cache_dir) -> None:
     # The tiny study with another simulator seed has another data signature.
     ckpt = next((cache_dir / "predictors").glob("swiftdiff-*.pt"))
     with pytest.raises(ValueError, match="trained on data with signature"):
-        run_train(tmp_path / "b", cache_dir, "refiner=none", "data.source.seed=1",
-                  f"predictor.ckpt={ckpt}")
+        run_train(
+            tmp_path / "b",
+            cache_dir,
+            "refiner=none",
+            "data.source.seed=1",
+            f"predictor.ckpt={ckpt}",
+        )
 
 
 def test_robot_cond_needs_a_robot_stream(tmp_path, cache_dir) -> None:
@@ -101,13 +116,23 @@ def test_train_then_evaluate_round_trip(tmp_path, cache_dir) -> None:
 
     trained, _ = run_train(tmp_path / "train", cache_dir, "refiner=flow")
     ckpt = tmp_path / "train" / "checkpoints" / "prediflow.pt"
-    cfg = compose_cfg("evaluate", [f"ckpt={ckpt}", f"paths.output_dir={tmp_path / 'eval'}",
-                                   f"paths.cache_dir={cache_dir}"])
+    cfg = compose_cfg(
+        "evaluate",
+        [f"ckpt={ckpt}", f"paths.output_dir={tmp_path / 'eval'}", f"paths.cache_dir={cache_dir}"],
+    )
     again, _ = evaluate(cfg)
     # Same weights, same protocol, same seed: the same numbers.
     assert again["test"]["ade_median"] == pytest.approx(trained["test"]["ade_median"], rel=1e-6)
-    cfg = compose_cfg("evaluate", [f"ckpt={ckpt}", f"paths.output_dir={tmp_path / 'eval2'}",
-                                   "n_steps=4", "agg=all", "splits=[test]"])
+    cfg = compose_cfg(
+        "evaluate",
+        [
+            f"ckpt={ckpt}",
+            f"paths.output_dir={tmp_path / 'eval2'}",
+            "n_steps=4",
+            "agg=all",
+            "splits=[test]",
+        ],
+    )
     multi, _ = evaluate(cfg)
     assert multi["config"]["n_steps"] == 4 and multi["config"]["agg"] == "all"
     assert (tmp_path / "eval2" / "metrics.json").is_file()

@@ -11,6 +11,10 @@ optimized_metric: val/ade_median
 
 hydra:
   mode: MULTIRUN
+  callbacks:
+    make_study_dir:
+      _target_: prediflow.tasks.hydra_callbacks.MakeDirs
+      dirs: ["${paths.cache_dir}"]
   sweeper:
     storage: sqlite:///${paths.cache_dir}/optuna.db
     study_name: prediflow_alpha_depth

@@ -6,7 +6,7 @@ __all__ = ["Skeleton", "Trial", "load_trial_dir", "save_trial_dir", "load_trials
 
 
 def load_trials(name: str, **overrides):  # noqa: ANN201 - re-exported lazily (imports Hydra)
-    """Load a dataset by its ``conf/data/<name>.yaml`` config name (see ``prediflow.data.catalog``)."""
+    """Load a dataset by its ``conf/data/<name>.yaml`` name (see ``prediflow.data.catalog``)."""
     from prediflow.data.catalog import load_trials as _load
 
     return _load(name, **overrides)

@@ -42,9 +42,32 @@ def _plain(cfg: Any) -> Any:
     return cfg
 
 
+def code_digest(target: str) -> str:
+    """Hash of the source code that produces a dataset (the ``_target_``'s module folder).
+
+    A cache built by an older simulator or reader is then never mistaken for a current one.
+    """
+    import importlib
+
+    module_name = target.rsplit(".", 1)[0]
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError:
+        return "unknown"
+    path = Path(getattr(module, "__file__", "") or "")
+    if not path.is_file():
+        return "unknown"
+    digest = hashlib.sha1()
+    for f in sorted(path.parent.glob("*.py")):
+        digest.update(f.name.encode() + f.read_bytes())
+    return digest.hexdigest()[:12]
+
+
 def source_key(source: Any) -> str:
-    """Stable short hash of a source config (plus the cache version)."""
-    blob = json.dumps({"v": CACHE_VERSION, "source": _plain(source)}, sort_keys=True)
+    """Stable short hash of a source config, the cache version and the producing code."""
+    source = _plain(source)
+    code = code_digest(str(source.get("_target_", ""))) if isinstance(source, dict) else ""
+    blob = json.dumps({"v": CACHE_VERSION, "code": code, "source": source}, sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
 
@@ -63,7 +86,9 @@ def load_source(source: Any, cache_dir: str | Path | None, name: str) -> list[Tr
 
     source = _plain(source)
     if not isinstance(source, dict) or "_target_" not in source:
-        raise ValueError(f"data.source of {name!r} must be a mapping with a _target_, got {source!r}")
+        raise ValueError(
+            f"data.source of {name!r} must be a mapping with a _target_, got {source!r}"
+        )
     if cache_dir is None:
         return list(instantiate(source))
     folder = Path(cache_dir) / f"{name}-{source_key(source)}"

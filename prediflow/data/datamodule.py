@@ -167,8 +167,10 @@ class HRCDataModule(L.LightningDataModule):
             if abs(t.fps - self.fps) > 1e-6:
                 raise ValueError(f"trial {t.trial_id} is at {t.fps} Hz but data.fps={self.fps}")
         J = first.skeleton.n_joints
-        if self.expected_joints is not None and J != self.expected_joints:
-            raise ValueError(f"data.n_joints={self.expected_joints} but the trials have {J} joints")
+        if self.expected_joints is not None and self.expected_joints != J:
+            raise ValueError(
+                f"data.n_joints={self.expected_joints} but the trials have {J} joints"
+            )
         has_robot = all(t.robot is not None for t in trials)
         if self.expected_keypoints is not None:
             if not has_robot:
@@ -177,8 +179,10 @@ class HRCDataModule(L.LightningDataModule):
                     " robot/partner stream"
                 )
             K = first.robot.shape[1]
-            if K != self.expected_keypoints:
-                raise ValueError(f"data.n_keypoints={self.expected_keypoints} but trials have K={K}")
+            if self.expected_keypoints != K:
+                raise ValueError(
+                    f"data.n_keypoints={self.expected_keypoints} but trials have K={K}"
+                )
 
     # ----------------------------------------------------------------------------- properties
     @property
@@ -213,8 +217,12 @@ class HRCDataModule(L.LightningDataModule):
     def signature(self) -> str:
         """Hash identifying the data and window protocol (stored in checkpoints)."""
         blob = json.dumps(
-            {"source": source_key(self.source), "fps": self.fps, "t_obs": self.spec.t_obs,
-             "t_pred": self.spec.t_pred},
+            {
+                "source": source_key(self.source),
+                "fps": self.fps,
+                "t_obs": self.spec.t_obs,
+                "t_pred": self.spec.t_pred,
+            },
             sort_keys=True,
         )
         return hashlib.sha1(blob.encode()).hexdigest()[:12]
@@ -280,8 +288,15 @@ class HRCDataModule(L.LightningDataModule):
         path = None
         if self.cache_dir is not None:
             key = hashlib.sha1(
-                json.dumps([self.signature(), split, self.stride, self.mm_threshold,
-                            self.eval_windows[split].tolist()]).encode()
+                json.dumps(
+                    [
+                        self.signature(),
+                        split,
+                        self.stride,
+                        self.mm_threshold,
+                        self.eval_windows[split].tolist(),
+                    ]
+                ).encode()
             ).hexdigest()[:12]
             path = Path(self.cache_dir) / f"{self.name}-mm-{key}.npz"
         if path is not None and path.is_file():
@@ -289,8 +304,9 @@ class HRCDataModule(L.LightningDataModule):
                 flat, offsets = z["flat"], z["offsets"]
             index = [flat[offsets[i] : offsets[i + 1]] for i in range(len(offsets) - 1)]
         else:
-            last = np.stack([ds.trials[int(ti)].human[int(s) + t_last].reshape(-1)
-                             for ti, s in ds.windows])  # (W, 3J)
+            last = np.stack(
+                [ds.trials[int(ti)].human[int(s) + t_last].reshape(-1) for ti, s in ds.windows]
+            )  # (W, 3J)
             index = multimodal_index(last, self.mm_threshold)
             if path is not None:
                 offsets = np.cumsum([0] + [len(ix) for ix in index])
@@ -309,6 +325,8 @@ class HRCDataModule(L.LightningDataModule):
         ds = self.eval_dataset(split)
         t_obs = self.spec.t_obs
         return [
-            window_group(ds.trials[int(ti)].events[int(s) + t_obs : int(s) + self.spec.total], names)
+            window_group(
+                ds.trials[int(ti)].events[int(s) + t_obs : int(s) + self.spec.total], names
+            )
             for ti, s in ds.windows
         ]

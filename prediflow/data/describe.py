@@ -20,9 +20,15 @@ def describe(dm: Any, with_checks: bool = True) -> dict[str, Any]:
     """Collect the statistics of a set-up datamodule into a dict."""
     from prediflow.data.multimodal import multimodal_stats
 
-    out: dict[str, Any] = {"name": dm.name, "fps": dm.fps, "t_obs": dm.spec.t_obs,
-                           "t_pred": dm.spec.t_pred, "n_joints": dm.n_joints,
-                           "has_robot": dm.has_robot, "splits": {}}
+    out: dict[str, Any] = {
+        "name": dm.name,
+        "fps": dm.fps,
+        "t_obs": dm.spec.t_obs,
+        "t_pred": dm.spec.t_pred,
+        "n_joints": dm.n_joints,
+        "has_robot": dm.has_robot,
+        "splits": {},
+    }
     for split, trials in dm.trials.items():
         frames = int(sum(t.n_frames for t in trials))
         row: dict[str, Any] = {
@@ -47,22 +53,37 @@ def describe(dm: Any, with_checks: bool = True) -> dict[str, Any]:
 
         all_trials = [t for ts in dm.trials.values() for t in ts]
         out["validation"] = validate_trials(all_trials)
-        out["probe"] = interaction_probe(all_trials, t_obs=dm.spec.t_obs, t_pred=dm.spec.t_pred,
-                                         n_dct=dm.n_dct)
+        out["probe"] = interaction_probe(
+            all_trials, t_obs=dm.spec.t_obs, t_pred=dm.spec.t_pred, n_dct=dm.n_dct
+        )
     return out
 
 
 def _render(stats: dict[str, Any], console: Console) -> None:
-    table = Table(title=f"dataset {stats['name']} ({stats['fps']:g} Hz, J={stats['n_joints']}, "
-                        f"robot={'yes' if stats['has_robot'] else 'no'})")
-    for col in ("split", "trials", "subjects", "frames", "hours", "windows", "unique future",
-                "< 10 similar"):
+    table = Table(
+        title=f"dataset {stats['name']} ({stats['fps']:g} Hz, J={stats['n_joints']}, "
+        f"robot={'yes' if stats['has_robot'] else 'no'})"
+    )
+    for col in (
+        "split",
+        "trials",
+        "subjects",
+        "frames",
+        "hours",
+        "windows",
+        "unique future",
+        "< 10 similar",
+    ):
         table.add_column(col)
     for split, row in stats["splits"].items():
         mm = row.get("multimodal", {})
         table.add_row(
-            split, str(row["trials"]), str(len(row["subjects"])), str(row["frames"]),
-            f"{row['hours']:.2f}", str(row["windows"]),
+            split,
+            str(row["trials"]),
+            str(len(row["subjects"])),
+            str(row["frames"]),
+            f"{row['hours']:.2f}",
+            str(row["windows"]),
             f"{100 * mm['share_unique_future']:.2f} %" if mm else "-",
             f"{100 * mm['share_few_similar']:.2f} %" if mm else "-",
         )

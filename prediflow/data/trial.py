@@ -54,7 +54,11 @@ class Skeleton:
 
     def to_dict(self) -> dict:
         """JSON-ready form."""
-        return {"name": self.name, "joint_names": list(self.joint_names), "parents": list(self.parents)}
+        return {
+            "name": self.name,
+            "joint_names": list(self.joint_names),
+            "parents": list(self.parents),
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> Skeleton:
@@ -129,7 +133,9 @@ class Trial:
             )
         if not np.isfinite(h).all():
             bad = np.argwhere(~np.isfinite(h))[0]
-            raise ValueError(f"trial {tid}: human has NaN/inf (first at frame {bad[0]}, joint {bad[1]})")
+            raise ValueError(
+                f"trial {tid}: human has NaN/inf (first at frame {bad[0]}, joint {bad[1]})"
+            )
         if not self.fps > 0:
             raise ValueError(f"trial {tid}: fps must be > 0, got {self.fps}")
         if self.split not in SPLITS:
@@ -179,7 +185,9 @@ def save_trial_dir(trials: list[Trial], root: str | Path) -> Path:
     first = trials[0]
     for t in trials[1:]:
         if t.fps != first.fps or t.skeleton != first.skeleton:
-            raise ValueError(f"trial {t.trial_id}: fps/skeleton differ from trial {first.trial_id}")
+            raise ValueError(
+                f"trial {t.trial_id}: fps/skeleton differ from trial {first.trial_id}"
+            )
     entries = []
     for t in trials:
         arrays = {"human": t.human}
@@ -190,8 +198,15 @@ def save_trial_dir(trials: list[Trial], root: str | Path) -> Path:
         tmp = root / f".{fname}.tmp.npz"
         np.savez_compressed(tmp, **arrays)
         tmp.replace(root / fname)  # atomic: an interrupted write never leaves a half file
-        entries.append({"trial_id": t.trial_id, "subject": t.subject, "split": t.split,
-                        "file": fname, "meta": t.meta})
+        entries.append(
+            {
+                "trial_id": t.trial_id,
+                "subject": t.subject,
+                "split": t.split,
+                "file": fname,
+                "meta": t.meta,
+            }
+        )
     manifest = {
         "format": FORMAT,
         "fps": float(first.fps),
@@ -249,7 +264,9 @@ def load_trial_dir(root: str | Path) -> list[Trial]:
                 robot_q=arrays.get("robot_q"),
                 robot=arrays.get("robot"),
                 robot_name=None if robot is None else robot.get("name"),
-                keypoint_names=None if robot is None else tuple(robot.get("keypoint_names", [])) or None,
+                keypoint_names=None
+                if robot is None
+                else tuple(robot.get("keypoint_names", [])) or None,
                 events=arrays.get("events"),
                 event_names=None if events is None else tuple(events),
                 meta=dict(entry.get("meta", {})),

@@ -64,7 +64,9 @@ def load_model_file(path: str | Path, map_location: str | torch.device = "cpu") 
     try:
         blob = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as err:  # truncated zip, pickle with disallowed globals, random bytes...
-        raise ValueError(f"checkpoint {path} is corrupt or not a prediflow model file: {err}") from err
+        raise ValueError(
+            f"checkpoint {path} is corrupt or not a prediflow model file: {err}"
+        ) from err
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
         raise ValueError(f"checkpoint {path} has format {got!r}, expected {FORMAT!r}")
@@ -96,6 +98,12 @@ def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu"):  
     if blob.get("refiner") is not None:
         refiner = build_refiner_net(cfg["refiner"], dims, bool(cfg["robot_cond"]))
         refiner.load_state_dict(blob["refiner"])
-    model = PrediFlow(FrozenPredictor(predictor), refiner, dims["t_obs"], dims["t_pred"],
-                      dims["n_coeffs"], bool(cfg.get("robot_cond", False)) and refiner is not None)
+    model = PrediFlow(
+        FrozenPredictor(predictor),
+        refiner,
+        dims["t_obs"],
+        dims["t_pred"],
+        dims["n_coeffs"],
+        bool(cfg.get("robot_cond", False)) and refiner is not None,
+    )
     return model.to(map_location).eval()

@@ -59,8 +59,14 @@ class PredictorModule(L.LightningModule):
         loss = self.trainee.loss(flatten_poses(batch["human"]))
         if not torch.isfinite(loss):
             raise FloatingPointError(f"non-finite predictor loss at step {self.global_step}")
-        self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True,
-                 batch_size=batch["human"].shape[0])
+        self.log(
+            "train/loss",
+            loss,
+            prog_bar=True,
+            on_step=True,
+            on_epoch=True,
+            batch_size=batch["human"].shape[0],
+        )
         return loss
 
     def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:

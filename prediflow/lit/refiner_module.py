@@ -84,8 +84,14 @@ class RefinerModule(L.LightningModule):
         """The pipeline with the EMA refiner if EMA is on (used for validation, test, export)."""
         if self.ema is None:
             return self.model
-        return PrediFlow(self.model.predictor, self.ema, self.model.t_obs, self.model.t_pred,
-                         self.model.n_coeffs, self.model.robot_cond)
+        return PrediFlow(
+            self.model.predictor,
+            self.ema,
+            self.model.t_obs,
+            self.model.t_pred,
+            self.model.n_coeffs,
+            self.model.robot_cond,
+        )
 
     # ------------------------------------------------------------------ α estimation
     def on_fit_start(self) -> None:
@@ -99,7 +105,9 @@ class RefinerModule(L.LightningModule):
         for i, batch in enumerate(loader):
             if i >= self.alpha_batches:
                 break
-            batch = {k: v.to(self.device) if isinstance(v, Tensor) else v for k, v in batch.items()}
+            batch = {
+                k: v.to(self.device) if isinstance(v, Tensor) else v for k, v in batch.items()
+            }
             f = self._features(batch)
             residuals.append(f["y"] - self._coarse(f["cond_h"]))
         value = estimate_alpha(torch.cat(residuals)) * self.alpha_scale
@@ -115,9 +123,17 @@ class RefinerModule(L.LightningModule):
         f = self._features(batch)
         loss = self.model.refiner.loss(f["y"], self._coarse(f["cond_h"]), f["cond_h"], f["cond_r"])
         if not torch.isfinite(loss):
-            raise FloatingPointError(f"non-finite training loss {loss.item()} at step {self.global_step}")
-        self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True,
-                 batch_size=f["y"].shape[0])
+            raise FloatingPointError(
+                f"non-finite training loss {loss.item()} at step {self.global_step}"
+            )
+        self.log(
+            "train/loss",
+            loss,
+            prog_bar=True,
+            on_step=True,
+            on_epoch=True,
+            batch_size=f["y"].shape[0],
+        )
         return loss
 
     def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:

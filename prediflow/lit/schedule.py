@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 
 
-def warmup_cosine(step: int, total_steps: int, warmup_steps: int, min_factor: float = 0.0) -> float:
+def warmup_cosine(
+    step: int, total_steps: int, warmup_steps: int, min_factor: float = 0.0
+) -> float:
     """Multiplicative lr factor at ``step``.
 
     Rises linearly from ``1/warmup_steps`` to 1 over ``warmup_steps`` steps, then follows

@@ -25,9 +25,11 @@ def plain(cfg: Any) -> Any:
     """OmegaConf node -> builtins (resolved); anything else unchanged."""
     if isinstance(cfg, DictConfig):
         # A composed test config may carry the hydra node; it is not part of the run config.
-        keys = [k for k in cfg.keys() if k != "hydra"]
-        return {k: plain(cfg._get_node(k)) if OmegaConf.is_config(cfg._get_node(k))
-                else cfg[k] for k in keys}
+        keys = [k for k in cfg if k != "hydra"]
+        return {
+            k: plain(cfg._get_node(k)) if OmegaConf.is_config(cfg._get_node(k)) else cfg[k]
+            for k in keys
+        }
     if OmegaConf.is_list(cfg):
         return OmegaConf.to_container(cfg, resolve=True)
     return cfg
@@ -50,7 +52,10 @@ def build_predictor_net(pcfg: Any, dims: dict[str, Any]) -> nn.Module:
     """Instantiate ``predictor.net`` with the data's shapes."""
     pcfg = plain(pcfg)
     return instantiate(
-        pcfg["net"], t_obs=dims["t_obs"], t_pred=dims["t_pred"], n_joints=dims["n_joints"],
+        pcfg["net"],
+        t_obs=dims["t_obs"],
+        t_pred=dims["t_pred"],
+        n_joints=dims["n_joints"],
         n_coeffs=dims["n_coeffs"],
     )
 

@@ -49,8 +49,9 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         model.refiner.n_steps = int(cfg.n_steps)
         if run_cfg.refiner.get("net"):
             run_cfg.refiner.net.n_steps = int(cfg.n_steps)
-    metrics = evaluate_model(run_cfg, model, dm, int(run_cfg.eval.n), int(run_cfg.eval.m),
-                             str(run_cfg.agg))
+    metrics = evaluate_model(
+        run_cfg, model, dm, int(run_cfg.eval.n), int(run_cfg.eval.m), str(run_cfg.agg)
+    )
     metrics["config"] = run_summary(run_cfg)
     metrics["config"]["ckpt"] = str(Path(cfg.ckpt).resolve())
     metrics["wall_s"] = time.perf_counter() - start

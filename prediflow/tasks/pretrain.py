@@ -37,12 +37,21 @@ from prediflow.tasks.common import build_callbacks, build_loggers, close_loggers
 log = logging.getLogger(__name__)
 
 
-def _trainer(cfg: DictConfig, tcfg: dict[str, Any], out_dir: Path, loggers: list[Any] | None,
-             callbacks: list[Any] | None) -> L.Trainer:
+def _trainer(
+    cfg: DictConfig,
+    tcfg: dict[str, Any],
+    out_dir: Path,
+    loggers: list[Any] | None,
+    callbacks: list[Any] | None,
+) -> L.Trainer:
     ckpt = ModelCheckpoint(dirpath=out_dir / "checkpoints", save_last=True, save_top_k=0)
-    kwargs: dict[str, Any] = {"max_epochs": int(tcfg["max_epochs"]), "default_root_dir": str(out_dir)}
+    kwargs: dict[str, Any] = {
+        "max_epochs": int(tcfg["max_epochs"]),
+        "default_root_dir": str(out_dir),
+    }
     return instantiate(
-        cfg.trainer, **kwargs,
+        cfg.trainer,
+        **kwargs,
         logger=loggers if loggers is not None else CSVLogger(str(out_dir), name="csv", version=""),
         callbacks=[ckpt, *(callbacks or [])],
     )
@@ -60,9 +69,13 @@ def fit_stage(
 ) -> nn.Module:
     """Train ``trainee.loss`` with the run's trainer config; return the (EMA) trained module."""
     module = PredictorModule(
-        trainee, lr=float(tcfg["lr"]), weight_decay=float(tcfg.get("weight_decay", 0.0)),
-        warmup_frac=float(tcfg.get("warmup_frac", 0.05)), ema_decay=tcfg.get("ema_decay"),
-        ema_target=ema_target, hparams={"predictor_train": tcfg},
+        trainee,
+        lr=float(tcfg["lr"]),
+        weight_decay=float(tcfg.get("weight_decay", 0.0)),
+        warmup_frac=float(tcfg.get("warmup_frac", 0.05)),
+        ema_decay=tcfg.get("ema_decay"),
+        ema_target=ema_target,
+        hparams={"predictor_train": tcfg},
     )
     saved = dm.samples_per_epoch
     if tcfg.get("samples_per_epoch"):
@@ -77,8 +90,14 @@ def fit_stage(
     return module.trained()
 
 
-def train_predictor(pcfg: dict[str, Any], cfg: DictConfig, dm: Any, out_dir: Path,
-                    loggers: list[Any] | None = None, callbacks: list[Any] | None = None) -> nn.Module:
+def train_predictor(
+    pcfg: dict[str, Any],
+    cfg: DictConfig,
+    dm: Any,
+    out_dir: Path,
+    loggers: list[Any] | None = None,
+    callbacks: list[Any] | None = None,
+) -> nn.Module:
     """Train the predictor described by ``pcfg`` (a resolved ``predictor`` config)."""
     dims = dims_of(dm)
     tcfg = pcfg["train"]
@@ -87,13 +106,22 @@ def train_predictor(pcfg: dict[str, Any], cfg: DictConfig, dm: Any, out_dir: Pat
         predictor = build_predictor_net(pcfg, dims)
         stages = tcfg.get("stages")
         if not stages:
-            return fit_stage(cfg, dm, predictor, tcfg, out_dir, loggers=loggers, callbacks=callbacks)
+            return fit_stage(
+                cfg, dm, predictor, tcfg, out_dir, loggers=loggers, callbacks=callbacks
+            )
         # Multi-stage models (DLow: the VAE, then the diversity mapping on the frozen VAE).
         for stage, overrides in stages.items():
             predictor.set_stage(stage)
             stage_cfg = {k: v for k, v in tcfg.items() if k != "stages"} | dict(overrides or {})
-            trained = fit_stage(cfg, dm, predictor, stage_cfg, out_dir / stage, loggers=loggers,
-                                callbacks=callbacks)
+            trained = fit_stage(
+                cfg,
+                dm,
+                predictor,
+                stage_cfg,
+                out_dir / stage,
+                loggers=loggers,
+                callbacks=callbacks,
+            )
             predictor.load_state_dict(trained.state_dict())
         return predictor
     if mode != "distill":
@@ -106,20 +134,44 @@ def train_predictor(pcfg: dict[str, Any], cfg: DictConfig, dm: Any, out_dir: Pat
     # Stage 1: a one-step model of the teacher's architecture, initialised from the teacher.
     one_step = _cached_stage(
         {"teacher": pcfg["teacher"], "stage": "one_step_teacher", "train": tcfg.get("one_step")},
-        cfg, dm, lambda: _distil(cfg, dm, copy.deepcopy(teacher), teacher, "one_step_teacher",
-                                 tcfg["one_step"], out_dir / "one_step_teacher"),
+        cfg,
+        dm,
+        lambda: _distil(
+            cfg,
+            dm,
+            copy.deepcopy(teacher),
+            teacher,
+            "one_step_teacher",
+            tcfg["one_step"],
+            out_dir / "one_step_teacher",
+        ),
         pcfg["teacher"],
     )
     student = build_predictor_net(pcfg, dims)
     trainee = Distiller(student, FrozenPredictor(one_step), stage="student")
-    trained = fit_stage(cfg, dm, trainee, tcfg, out_dir / "student", ema_target=student,
-                        loggers=loggers, callbacks=callbacks)
+    trained = fit_stage(
+        cfg,
+        dm,
+        trainee,
+        tcfg,
+        out_dir / "student",
+        ema_target=student,
+        loggers=loggers,
+        callbacks=callbacks,
+    )
     student.load_state_dict(trained.state_dict())
     return student
 
 
-def _distil(cfg: DictConfig, dm: Any, student: nn.Module, teacher: nn.Module, stage: str,
-            tcfg: dict[str, Any], out_dir: Path) -> nn.Module:
+def _distil(
+    cfg: DictConfig,
+    dm: Any,
+    student: nn.Module,
+    teacher: nn.Module,
+    stage: str,
+    tcfg: dict[str, Any],
+    out_dir: Path,
+) -> nn.Module:
     from prediflow.models.predictors.distill import Distiller
 
     student.requires_grad_(True)
@@ -129,12 +181,16 @@ def _distil(cfg: DictConfig, dm: Any, student: nn.Module, teacher: nn.Module, st
     return student
 
 
-def _cached_stage(key_cfg: dict[str, Any], cfg: DictConfig, dm: Any, build: Any,
-                  arch_cfg: dict[str, Any]) -> nn.Module:
+def _cached_stage(
+    key_cfg: dict[str, Any], cfg: DictConfig, dm: Any, build: Any, arch_cfg: dict[str, Any]
+) -> nn.Module:
     """Cache an intermediate model (e.g. the one-step teacher) like ``ckpt=auto`` predictors."""
     name = f"{arch_cfg.get('name', 'model')}_{key_cfg['stage']}"
-    path = (Path(cfg.paths.cache_dir) / "predictors"
-            / f"{name}-{dm.signature()}-{config_hash(key_cfg)}.pt")
+    path = (
+        Path(cfg.paths.cache_dir)
+        / "predictors"
+        / f"{name}-{dm.signature()}-{config_hash(key_cfg)}.pt"
+    )
     dims = dims_of(dm)
     if path.is_file():
         blob = load_model_file(path)
@@ -143,8 +199,9 @@ def _cached_stage(key_cfg: dict[str, Any], cfg: DictConfig, dm: Any, build: Any,
         model.load_state_dict(blob["predictor"])
         return model
     model = build()
-    save_model_file(path, "predictor", {"predictor": arch_cfg, "stage": key_cfg}, dm.signature(),
-                    dims, model)
+    save_model_file(
+        path, "predictor", {"predictor": arch_cfg, "stage": key_cfg}, dm.signature(), dims, model
+    )
     return model
 
 
@@ -170,8 +227,11 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
         return load_predictor_file(ckpt, dm)
     key = dict(pcfg)
     key.pop("ckpt", None)
-    path = (Path(cfg.paths.cache_dir) / "predictors"
-            / f"{pcfg.get('name', 'predictor')}-{dm.signature()}-{config_hash(key)}.pt")
+    path = (
+        Path(cfg.paths.cache_dir)
+        / "predictors"
+        / f"{pcfg.get('name', 'predictor')}-{dm.signature()}-{config_hash(key)}.pt"
+    )
     if path.is_file():
         log.info("reusing predictor %s", path)
         return load_predictor_file(path, dm)
@@ -206,25 +266,47 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     if cfg.mode == "train":
         loggers = build_loggers(cfg)
         pcfg = plain(cfg.predictor)
-        predictor = train_predictor(pcfg, cfg, dm, out_dir, loggers=loggers or None,
-                                    callbacks=[c for c in build_callbacks(cfg)
-                                               if not isinstance(c, ModelCheckpoint)])
-        path = save_model_file(out_dir / "checkpoints" / "predictor.pt", "predictor",
-                               {"predictor": pcfg}, dm.signature(), dims, predictor)
+        predictor = train_predictor(
+            pcfg,
+            cfg,
+            dm,
+            out_dir,
+            loggers=loggers or None,
+            callbacks=[c for c in build_callbacks(cfg) if not isinstance(c, ModelCheckpoint)],
+        )
+        path = save_model_file(
+            out_dir / "checkpoints" / "predictor.pt",
+            "predictor",
+            {"predictor": pcfg},
+            dm.signature(),
+            dims,
+            predictor,
+        )
         if pcfg.get("ckpt") == "auto":
             key = dict(pcfg)
             key.pop("ckpt", None)
-            cache = (Path(cfg.paths.cache_dir) / "predictors"
-                     / f"{pcfg['name']}-{dm.signature()}-{config_hash(key)}.pt")
+            cache = (
+                Path(cfg.paths.cache_dir)
+                / "predictors"
+                / f"{pcfg['name']}-{dm.signature()}-{config_hash(key)}.pt"
+            )
             if not cache.is_file():
-                save_model_file(cache, "predictor", {"predictor": pcfg}, dm.signature(), dims, predictor)
+                save_model_file(
+                    cache, "predictor", {"predictor": pcfg}, dm.signature(), dims, predictor
+                )
         log.info("predictor saved to %s", path)
     elif cfg.mode == "eval":
         predictor = obtain_predictor(cfg, dm)
     else:
         raise ValueError(f"mode must be 'train' or 'eval', got {cfg.mode!r}")
-    model = PrediFlow(FrozenPredictor(predictor), None, dims["t_obs"], dims["t_pred"],
-                      dims["n_coeffs"], robot_cond=False)
+    model = PrediFlow(
+        FrozenPredictor(predictor),
+        None,
+        dims["t_obs"],
+        dims["t_pred"],
+        dims["n_coeffs"],
+        robot_cond=False,
+    )
     cfg_eval = OmegaConf.merge(cfg, {"refiner": {"name": "none", "net": None}})
     if cfg.get("trainer", {}).get("fast_dev_run"):
         metrics = {"config": run_summary(cfg_eval), "fast_dev_run": True}

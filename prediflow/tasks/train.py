@@ -48,8 +48,14 @@ def evaluate_model(
     ev = cfg.eval
     links = dm.robot_links
     kwargs = dict(
-        n=n, m=m, agg=agg, horizons=tuple(ev.horizons), penetration_radius=float(ev.penetration_radius),
-        robot_links=links, shrink_grid=tuple(ev.shrink_grid), seed=int(cfg.seed),
+        n=n,
+        m=m,
+        agg=agg,
+        horizons=tuple(ev.horizons),
+        penetration_radius=float(ev.penetration_radius),
+        robot_links=links,
+        shrink_grid=tuple(ev.shrink_grid),
+        seed=int(cfg.seed),
     )
     results: dict[str, Any] = {}
     raw = {split: evaluate_split(model, dm, split, **kwargs) for split in ev.splits}
@@ -62,15 +68,27 @@ def evaluate_model(
         baselines.setdefault("predictor", {})[split] = res["predictor"]
         baselines.setdefault("sample_mean", {})[split] = res["sample_mean"]
         if lam is not None:
-            baselines.setdefault("shrink", {})[split] = dict(res[f"shrink@{lam:g}"], shrink_factor=lam)
+            baselines.setdefault("shrink", {})[split] = dict(
+                res[f"shrink@{lam:g}"], shrink_factor=lam
+            )
     # Flatten the test baselines to the schema of docs/report.md (the val ones stay nested).
-    results["baselines"] = {k: dict(v.get("test", {}), val=v.get("val")) for k, v in baselines.items()}
+    results["baselines"] = {
+        k: dict(v.get("test", {}), val=v.get("val")) for k, v in baselines.items()
+    }
     ds = dm.eval_dataset("test")
     first = ds[0]
     human = first["human"][None, : dm.spec.t_obs]
     robot = first["robot"][None, : dm.spec.t_obs] if "robot" in first else None
-    results["timing"] = time_pipeline(model, human, robot, n=n, m=m, agg=agg,
-                                      n_warmup=int(ev.timing_warmup), n_runs=int(ev.timing_runs))
+    results["timing"] = time_pipeline(
+        model,
+        human,
+        robot,
+        n=n,
+        m=m,
+        agg=agg,
+        n_warmup=int(ev.timing_warmup),
+        n_runs=int(ev.timing_runs),
+    )
     return results
 
 
@@ -91,30 +109,47 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     dims = dims_of(dm)
     predictor = FrozenPredictor(obtain_predictor(cfg, dm))
     refiner = build_refiner_net(cfg.refiner, dims, robot_cond)
-    model = PrediFlow(predictor, refiner, dims["t_obs"], dims["t_pred"], dims["n_coeffs"],
-                      robot_cond)
+    model = PrediFlow(
+        predictor, refiner, dims["t_obs"], dims["t_pred"], dims["n_coeffs"], robot_cond
+    )
     objects: dict[str, Any] = {"datamodule": dm, "model": model}
     loggers: list[Any] = []
     eval_model = model
     if refiner is not None:
         loggers = build_loggers(cfg)
         module = RefinerModule(
-            model, lr=float(cfg.optim.lr), weight_decay=float(cfg.optim.weight_decay),
-            warmup_frac=float(cfg.optim.warmup_frac), ema_decay=cfg.optim.ema_decay,
+            model,
+            lr=float(cfg.optim.lr),
+            weight_decay=float(cfg.optim.weight_decay),
+            warmup_frac=float(cfg.optim.warmup_frac),
+            ema_decay=cfg.optim.ema_decay,
             alpha_batches=int(cfg.optim.alpha_batches),
-            alpha_scale=float(cfg.optim.get("alpha_scale", 1.0)), val_n=int(cfg.eval.val_n),
-            val_m=int(cfg.eval.val_m), agg=str(cfg.agg), fps=dm.fps,
-            horizons=tuple(cfg.eval.horizons), hparams=plain(cfg),
+            alpha_scale=float(cfg.optim.get("alpha_scale", 1.0)),
+            val_n=int(cfg.eval.val_n),
+            val_m=int(cfg.eval.val_m),
+            agg=str(cfg.agg),
+            fps=dm.fps,
+            horizons=tuple(cfg.eval.horizons),
+            hparams=plain(cfg),
         )
         trainer = instantiate(cfg.trainer, logger=loggers or False, callbacks=build_callbacks(cfg))
         trainer.fit(module, datamodule=dm, ckpt_path=cfg.get("ckpt_path"))
         objects.update(module=module, trainer=trainer)
         if trainer.interrupted:
             close_loggers(loggers)
-            raise KeyboardInterrupt("training interrupted; resume with ckpt_path=<run>/checkpoints/last.ckpt")
+            raise KeyboardInterrupt(
+                "training interrupted; resume with ckpt_path=<run>/checkpoints/last.ckpt"
+            )
         eval_model = module.eval_model()
-        save_model_file(out_dir / "checkpoints" / "prediflow.pt", "pipeline", plain(cfg),
-                        dm.signature(), dims, predictor, eval_model.refiner)
+        save_model_file(
+            out_dir / "checkpoints" / "prediflow.pt",
+            "pipeline",
+            plain(cfg),
+            dm.signature(),
+            dims,
+            predictor,
+            eval_model.refiner,
+        )
     if cfg.get("trainer", {}).get("fast_dev_run"):
         metrics = {"config": run_summary(cfg), "fast_dev_run": True}
         write_json(out_dir / "metrics.json", metrics)
