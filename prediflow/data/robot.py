@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-
 from xml.etree import ElementTree
 
 import numpy as np
@@ -61,7 +60,9 @@ class RobotModel:
             keypoint_links = list(UR5E_KEYPOINT_LINKS) if urdf_path is None else link_names
         missing = [k for k in keypoint_links if k not in link_names]
         if missing:
-            raise ValueError(f"{path}: keypoint links {missing} not in the URDF links {link_names}")
+            raise ValueError(
+                f"{path}: keypoint links {missing} not in the URDF links {link_names}"
+            )
         self._keypoint_links = tuple(keypoint_links)
         self._frame_idx = self.chain.get_frame_indices(*keypoint_links)  # (K,)
         self._links = self._segments()

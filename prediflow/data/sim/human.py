@@ -106,14 +106,21 @@ class HumanScript:
 
     @classmethod
     def start(
-        cls, subject: Subject, center: np.ndarray, floor_z: float, hands: dict[str, np.ndarray],
+        cls,
+        subject: Subject,
+        center: np.ndarray,
+        floor_z: float,
+        hands: dict[str, np.ndarray],
         focus: np.ndarray,
     ) -> HumanScript:
         """Standing at ``center`` (xy) facing -x, hands at ``hands['l'|'r']``."""
         b = subject.bones
         feet = {
-            s: Track(np.array([center[0], center[1] - sgn * subject.stance_w / 2,
-                               floor_z + b["ankle_h"]]))
+            s: Track(
+                np.array(
+                    [center[0], center[1] - sgn * subject.stance_w / 2, floor_z + b["ankle_h"]]
+                )
+            )
             for s, sgn in (("l", 1.0), ("r", -1.0))
         }  # facing -x, the person's left is -y
         return cls(
@@ -193,7 +200,7 @@ def synthesize_pose(
         pelvis_xy = feet_mid + fwd[:, :2] * (0.02 - 0.14 * np.sin(np.maximum(lean, 0.0)))[:, None]
         R_p = _rz(yaw)
         z_hip = []
-        leg = 0.975 * (b["thigh"] + b["shank"])
+        leg = 0.99 * (b["thigh"] + b["shank"])
         for s, sgn in (("l", 1.0), ("r", -1.0)):
             hxy = pelvis_xy + _rot(R_p, [0.0, sgn * b["pelvis_hip_w"], 0.0])[:, :2]
             horiz2 = np.sum((hxy - foot[s][:, :2]) ** 2, -1)
@@ -204,10 +211,18 @@ def synthesize_pose(
         R_c = _rz(yaw + twist) @ _ry(lean)
         spine = pelvis + _rot(R_s, [0.0, 0.0, b["spine"]])
         chest = spine + _rot(R_c, [0.0, 0.0, b["chest"]])
-        out = {"pelvis": pelvis, "spine": spine, "chest": chest, "R_c": R_c, "R_p": R_p,
-               "neck": chest + _rot(R_c, [0.01, 0.0, b["neck"]])}
+        out = {
+            "pelvis": pelvis,
+            "spine": spine,
+            "chest": chest,
+            "R_c": R_c,
+            "R_p": R_p,
+            "neck": chest + _rot(R_c, [0.01, 0.0, b["neck"]]),
+        }
         for s, sgn in (("l", 1.0), ("r", -1.0)):
-            out[f"{s}_hip"] = pelvis + _rot(R_p, [0.0, sgn * b["pelvis_hip_w"], -b["pelvis_hip_h"]])
+            out[f"{s}_hip"] = pelvis + _rot(
+                R_p, [0.0, sgn * b["pelvis_hip_w"], -b["pelvis_hip_h"]]
+            )
             clav = chest + _rot(R_c, [0.0, sgn * b["clavicle_w"], b["clavicle_h"]])
             out[f"{s}_clavicle"] = clav
             out[f"{s}_shoulder"] = clav + _rot(R_c, [0.0, sgn * b["shoulder_w"], 0.0])
@@ -217,11 +232,18 @@ def synthesize_pose(
     base = 0.06 + subject.lean_pref + lean_extra
     reach = 0.93 * (b["upper_arm"] + b["forearm"]) + 0.9 * b["hand"]
     grid = np.linspace(-0.3, 1.1, 15)
-    excess = np.stack([
-        np.maximum(*[np.linalg.norm(hand_t[s] - tr[f"{s}_shoulder"], axis=-1) - reach
-                     for s in ("l", "r")])
-        for tr in (trunk(np.full(T, g)) for g in grid)
-    ], -1)  # (T, G)
+    excess = np.stack(
+        [
+            np.maximum(
+                *[
+                    np.linalg.norm(hand_t[s] - tr[f"{s}_shoulder"], axis=-1) - reach
+                    for s in ("l", "r")
+                ]
+            )
+            for tr in (trunk(np.full(T, g)) for g in grid)
+        ],
+        -1,
+    )  # (T, G)
     ok = excess <= 0
     first = np.where(ok.any(-1), ok.argmax(-1), len(grid) - 1)
     prev = np.maximum(first - 1, 0)
@@ -243,10 +265,21 @@ def synthesize_pose(
         sh = tr[f"{s}_shoulder"]
         hand_dir = _unit(_unit(hand_t[s] - sh) + np.array([0.0, 0.0, -0.6]))
         wrist_goal = hand_t[s] - b["hand"] * hand_dir
-        pole = -UP + 1.5 * np.sin(subject.swivel) * sgn * left_c - 0.4 * fwd_c
+        # Elbow: down and out; backwards for a hanging arm, less so for a forward reach.
+        reach_fwd = np.sum(_unit(wrist_goal - sh) * fwd_c, -1, keepdims=True)
+        pole = (
+            -0.6 * UP
+            + (0.05 + 0.25 * np.sin(subject.swivel)) * sgn * left_c
+            + (0.9 * reach_fwd - 0.3) * fwd_c
+        )
         elbow, wrist = two_bone_ik(sh, wrist_goal, b["upper_arm"], b["forearm"], pole)
-        for name, val in (("clavicle", tr[f"{s}_clavicle"]), ("shoulder", sh), ("elbow", elbow),
-                          ("wrist", wrist), ("hand", wrist + b["hand"] * hand_dir)):
+        for name, val in (
+            ("clavicle", tr[f"{s}_clavicle"]),
+            ("shoulder", sh),
+            ("elbow", elbow),
+            ("wrist", wrist),
+            ("hand", wrist + b["hand"] * hand_dir),
+        ):
             joints[:, JOINT[f"{s}_{name}"]] = val
 
     # Head: yaw and pitch towards the gaze point, limited relative to the chest.
@@ -267,9 +300,12 @@ def synthesize_pose(
     beta = np.arcsin(np.clip((b["ankle_h"] - 0.015) / b["foot"], 0.0, 0.9))
     for s, sgn in (("l", 1.0), ("r", -1.0)):
         hip = tr[f"{s}_hip"]
-        knee, ankle = two_bone_ik(hip, foot[s], b["thigh"], b["shank"], fwd_p + 0.15 * sgn * left_p)
-        toe = ankle + _rot(_rz(yaw + 0.15 * sgn),
-                           [b["foot"] * np.cos(beta), 0.0, -b["foot"] * np.sin(beta)])
+        knee, ankle = two_bone_ik(
+            hip, foot[s], b["thigh"], b["shank"], fwd_p + 0.15 * sgn * left_p
+        )
+        toe = ankle + _rot(
+            _rz(yaw + 0.15 * sgn), [b["foot"] * np.cos(beta), 0.0, -b["foot"] * np.sin(beta)]
+        )
         for name, val in (("hip", hip), ("knee", knee), ("ankle", ankle), ("foot", toe)):
             joints[:, JOINT[f"{s}_{name}"]] = val
     return joints

@@ -60,7 +60,9 @@ def render_strip(
             r = trial.robot[f]
             pairs = links or tuple((i, i + 1) for i in range(len(r) - 1))
             for i, j in pairs:
-                ax.plot(*np.stack([r[i], r[j]]).T, color="tab:orange", lw=5, solid_capstyle="round")
+                ax.plot(
+                    *np.stack([r[i], r[j]]).T, color="tab:orange", lw=5, solid_capstyle="round"
+                )
             ax.scatter(*r[-1], color="tab:green", s=25)
         _box(ax, (0.32, -0.23, 0.0), (0.72, 0.23, 0.2), color="0.6", lw=0.8)  # PC case
         _box(ax, (-0.6, -0.8, 0.0), (0.8, 0.8, 0.0), color="0.8", lw=0.8)  # table top
@@ -68,11 +70,11 @@ def render_strip(
         if trial.events is not None and trial.event_names is not None:
             label = trial.event_names[int(trial.events[f])]
         ax.set_title(f"t = {f / trial.fps:.2f} s\n{label}", fontsize=10)
-        ax.set_xlim(-0.4, 1.2)
-        ax.set_ylim(-0.8, 0.8)
-        ax.set_zlim(-0.85, 0.9)
-        ax.set_box_aspect((1.6, 1.6, 1.75))
-        ax.view_init(elev=14, azim=-70)
+        ax.set_xlim(-0.45, 1.15)
+        ax.set_ylim(-0.6, 0.7)
+        ax.set_zlim(-0.85, 0.85)
+        ax.set_box_aspect((1.6, 1.3, 1.7))
+        ax.view_init(elev=16, azim=-58)
         ax.set_xlabel("x")
         ax.set_ylabel("y")
         ax.tick_params(labelsize=6)
@@ -80,6 +82,6 @@ def render_strip(
         fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

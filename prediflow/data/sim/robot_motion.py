@@ -70,7 +70,9 @@ class Layout:
 
     def sample_handover(self, rng: np.random.Generator) -> np.ndarray:
         """A handover tool-tip position beside the case on the dominant side."""
-        return self.mirror((rng.uniform(0.60, 0.70), rng.uniform(0.27, 0.37), rng.uniform(0.2, 0.34)))
+        return self.mirror(
+            (rng.uniform(0.60, 0.70), rng.uniform(0.27, 0.37), rng.uniform(0.2, 0.34))
+        )
 
     def robot_seed(self) -> np.ndarray:
         """IK seed: elbow up, wrist down, arm turned towards the person's dominant side."""
@@ -129,7 +131,9 @@ class RobotScript:
     def duration(self, idx: int, speed: float = 1.0) -> float:
         """Duration of a move from the current configuration to target ``idx``."""
         dq = np.abs(self.q_targets[idx] - self.q_targets[self.cur])
-        return max(self.min_dur / speed, float(np.max(1.875 * dq / (self.v_frac * speed * self.v_max))))
+        return max(
+            self.min_dur / speed, float(np.max(1.875 * dq / (self.v_frac * speed * self.v_max)))
+        )
 
     def move(self, idx: int, t0: float, speed: float = 1.0) -> float:
         """Move to target ``idx`` starting at ``t0``; return the arrival time."""

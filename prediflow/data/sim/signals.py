@@ -5,7 +5,8 @@ A :class:`Track` is the superposition model of Flash & Hogan (1985): its value i
 minimum-jerk profile ``s(u) = 10u^3 - 15u^4 + 6u^5`` and a via-point bump
 ``b(u) = 64 u^3 (1 - u)^3`` (zero position, velocity and acceleration at both ends, peak 1 at
 u = 1/2) that curves a path sideways by ``c_k``. Moves that overlap blend smoothly, which is how a
-reach that is interrupted by a retraction looks. Oscillations (unscrewing, tugging) are added on top
+reach that is interrupted by a retraction looks. Oscillations (unscrewing, tugging) are added on
+top
 with smooth on/off ramps.
 """
 
@@ -45,7 +46,7 @@ class Track:
     def move(
         self, t0: float, dur: float, target: np.ndarray | float, bump: np.ndarray | None = None
     ) -> float:
-        """Add a move from the previous goal to ``target`` over ``[t0, t0 + dur]``; return its end."""
+        """Move from the previous goal to ``target`` over ``[t0, t0 + dur]``; return the end."""
         target = np.atleast_1d(np.asarray(target, dtype=np.float64))
         dur = max(float(dur), 1e-3)
         self._moves.append((float(t0), dur, target - self.last, bump))
@@ -57,8 +58,16 @@ class Track:
     ) -> None:
         """Add ``u sin(wt) + v (1 - cos(wt))`` on ``[t0, t1]`` with minimum-jerk ramps."""
         if t1 > t0:
-            self._osc.append((float(t0), float(t1), np.asarray(u, float), np.asarray(v, float),
-                              float(freq), float(ramp)))
+            self._osc.append(
+                (
+                    float(t0),
+                    float(t1),
+                    np.asarray(u, float),
+                    np.asarray(v, float),
+                    float(freq),
+                    float(ramp),
+                )
+            )
 
     def render(self, n_frames: int, fps: float) -> np.ndarray:
         """Sample the track at frames ``0 .. n_frames - 1``.
@@ -87,7 +96,9 @@ class Track:
             t = np.arange(i0, i1) / fps - t0
             env = min_jerk(t / ramp) * min_jerk((t1 - t0 - t) / ramp)  # (n,)
             w = 2.0 * math.pi * freq * t
-            out[i0:i1] += env[:, None] * (np.sin(w)[:, None] * u_vec + (1 - np.cos(w))[:, None] * v_vec)
+            out[i0:i1] += env[:, None] * (
+                np.sin(w)[:, None] * u_vec + (1 - np.cos(w))[:, None] * v_vec
+            )
         return self.init + out
 
 

@@ -20,9 +20,7 @@ log = logging.getLogger(__name__)
 SIM_VERSION = "hrc_sim/1"
 
 
-def assign_subjects(
-    split: tuple[int, int, int], n_subjects: int
-) -> list[tuple[str, int]]:
+def assign_subjects(split: tuple[int, int, int], n_subjects: int) -> list[tuple[str, int]]:
     """Give every trial a split and a subject index.
 
     With at least 4 subjects and at least 2 validation (test) trials, one person is seen only in
@@ -38,14 +36,18 @@ def assign_subjects(
     held_test = n_subjects >= 4 and n_test >= 2
     seen = list(range(n_subjects - int(held_val) - int(held_test)))
     out: list[tuple[str, int]] = []
-    k = 0
-    for name, n, held, sid in (("train", n_train, False, -1),
-                               ("val", n_val, held_val, len(seen)),
-                               ("test", n_test, held_test, n_subjects - 1)):
+    k = 0  # val and test continue the round-robin, so they meet several training people
+    for name, n, held, sid in (
+        ("train", n_train, False, -1),
+        ("val", n_val, held_val, len(seen)),
+        ("test", n_test, held_test, n_subjects - 1),
+    ):
         n_held = n // 2 if held else 0
         for _ in range(n - n_held):
             out.append((name, seen[k % len(seen)]))
             k += 1
+        if name == "train":
+            k = 0
         out.extend((name, sid) for _ in range(n_held))
     return out
 
@@ -69,7 +71,7 @@ def simulate_trial(
         seed: study seed.
         trial_seconds: nominal length; the trial lasts 0.95-1.05 times this.
         fps: frame rate.
-        noise_std: RMS 3D tracking noise per joint in metres (temporally correlated over ~2 frames).
+        noise_std: RMS 3D tracking noise per joint in metres (correlated over ~2 frames).
         robot: the robot model.
 
     Returns:
@@ -95,9 +97,13 @@ def simulate_trial(
         noise = smooth_noise(n_frames, J * 3, 2.0, noise_std / np.sqrt(3.0), rng)
         human = human + noise.reshape(n_frames, J, 3)
     segments = [
-        {**s, "start": int(np.ceil(s["t0"] * fps)), "end": min(int(np.ceil(s["t1"] * fps)),
-                                                                n_frames)}
-        for s in sched.segments if s["t0"] * fps < n_frames
+        {
+            **s,
+            "start": int(np.ceil(s["t0"] * fps)),
+            "end": min(int(np.ceil(s["t1"] * fps)), n_frames),
+        }
+        for s in sched.segments
+        if s["t0"] * fps < n_frames
     ]
     meta = {
         "sim": SIM_VERSION,
@@ -165,6 +171,10 @@ def simulate_study(
         simulate_trial(i, subjects[sid], name, seed, trial_seconds, fps, noise_std, robot)
         for i, (name, sid) in enumerate(assign_subjects(split, n_subjects))
     ]
-    log.info("simulated %d trials (%d frames) in %.1f s", len(trials),
-             sum(t.n_frames for t in trials), time.perf_counter() - t_start)
+    log.info(
+        "simulated %d trials (%d frames) in %.1f s",
+        len(trials),
+        sum(t.n_frames for t in trials),
+        time.perf_counter() - t_start,
+    )
     return trials

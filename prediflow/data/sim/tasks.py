@@ -102,66 +102,96 @@ def plan_disassembly(rng: np.random.Generator, layout: Layout, subject: Subject)
 
     comps: list[Component] = []
     panel_y = u(-0.15, 0.15, size=int(rng.integers(2, 5)))
-    comps.append(Component(
-        "side_panel", m((0.52, 0.0, 0.21)),
-        [("screw", m((0.35, y, 0.2))) for y in panel_y] + [("lift", m((0.62, 0.0, 0.22)))],
-        "h2r" if u() < 0.65 else "aside",
-    ))
+    comps.append(
+        Component(
+            "side_panel",
+            m((0.52, 0.0, 0.21)),
+            [("screw", m((0.35, y, 0.2))) for y in panel_y] + [("lift", m((0.62, 0.0, 0.22)))],
+            "h2r" if u() < 0.65 else "aside",
+        )
+    )
     middle: list[Component] = []
     for k in range(int(rng.integers(2, 5))):
         y = -0.02 + 0.012 * k
-        middle.append(Component(
-            f"ram_{k}", m((0.47, y, 0.11)),
-            [("latch", m((0.41, y, 0.12))), ("latch", m((0.53, y, 0.12)))],
-            "h2r" if u() < 0.4 else pick_mode(False),
-        ))
-    middle.append(Component(
-        "gpu", m((0.50, 0.12, 0.12)),
-        screws((0.35, 0.12, 0.16), int(rng.integers(1, 3)), 0.02)
-        + [("unplug", m((0.56, 0.16, 0.15))), ("latch", m((0.60, 0.08, 0.10)))],
-        pick_mode(True),
-    ))
+        middle.append(
+            Component(
+                f"ram_{k}",
+                m((0.47, y, 0.11)),
+                [("latch", m((0.41, y, 0.12))), ("latch", m((0.53, y, 0.12)))],
+                "h2r" if u() < 0.4 else pick_mode(False),
+            )
+        )
+    middle.append(
+        Component(
+            "gpu",
+            m((0.50, 0.12, 0.12)),
+            screws((0.35, 0.12, 0.16), int(rng.integers(1, 3)), 0.02)
+            + [("unplug", m((0.56, 0.16, 0.15))), ("latch", m((0.60, 0.08, 0.10)))],
+            pick_mode(True),
+        )
+    )
     for k in range(int(rng.integers(0, 3))):
         y = 0.17 - 0.025 * k
-        middle.append(Component(
-            f"card_{k}", m((0.50, y, 0.10)), screws((0.35, y, 0.15), 1, 0.01),
-            "h2r" if u() < 0.5 else pick_mode(False),
-        ))
+        middle.append(
+            Component(
+                f"card_{k}",
+                m((0.50, y, 0.10)),
+                screws((0.35, y, 0.15), 1, 0.01),
+                "h2r" if u() < 0.5 else pick_mode(False),
+            )
+        )
     for k in range(int(rng.integers(1, 3))):
         p = (0.63, -0.08 - 0.06 * k, 0.08)
-        middle.append(Component(
-            f"drive_{k}", m(p),
-            [("unplug", m((0.58, p[1], 0.09))), ("unplug", m((0.58, p[1] + 0.02, 0.09)))]
-            + [("screw", m((0.66 + u(-0.02, 0.02), p[1] + d, 0.12))) for d in (-0.03, 0.03)],
-            "h2r" if u() < 0.45 else pick_mode(True),
-        ))
+        middle.append(
+            Component(
+                f"drive_{k}",
+                m(p),
+                [("unplug", m((0.58, p[1], 0.09))), ("unplug", m((0.58, p[1] + 0.02, 0.09)))]
+                + [("screw", m((0.66 + u(-0.02, 0.02), p[1] + d, 0.12))) for d in (-0.03, 0.03)],
+                "h2r" if u() < 0.45 else pick_mode(True),
+            )
+        )
     for k in range(int(rng.integers(1, 4))):
         c = [(0.37, -0.06, 0.12), (0.67, 0.05, 0.13), (0.67, 0.14, 0.13)][k]
-        middle.append(Component(
-            f"fan_{k}", m(c), [("unplug", m((0.47, c[1] * 0.5, 0.08)))]
-            + [(pt, m(p)) for pt, p in screws(c, 4, 0.045)],
-            "h2r" if u() < 0.6 else pick_mode(False),
-        ))
+        middle.append(
+            Component(
+                f"fan_{k}",
+                m(c),
+                [("unplug", m((0.47, c[1] * 0.5, 0.08)))]
+                + [(pt, m(p)) for pt, p in screws(c, 4, 0.045)],
+                "h2r" if u() < 0.6 else pick_mode(False),
+            )
+        )
     for k in range(int(rng.integers(2, 6))):
         a = m((u(0.4, 0.65), u(-0.18, 0.18), 0.09))
         b = m((u(0.4, 0.65), u(-0.18, 0.18), 0.09))
-        middle.append(Component(
-            f"cable_{k}", (a + b) / 2, [("unplug", a), ("unplug", b)],
-            "h2r" if u() < 0.6 else "pick_avoid",
-        ))
-    middle.append(Component(
-        "psu", m((0.40, -0.15, 0.10)),
-        [(pt, m(p)) for pt, p in screws((0.345, -0.15, 0.11), 4, 0.05, z=None)]
-        + [("unplug", m((0.55, -0.12, 0.09))), ("unplug", m((0.45, -0.05, 0.12)))],
-        pick_mode(True),
-    ))
+        middle.append(
+            Component(
+                f"cable_{k}",
+                (a + b) / 2,
+                [("unplug", a), ("unplug", b)],
+                "h2r" if u() < 0.6 else "pick_avoid",
+            )
+        )
+    middle.append(
+        Component(
+            "psu",
+            m((0.40, -0.15, 0.10)),
+            [(pt, m(p)) for pt, p in screws((0.345, -0.15, 0.11), 4, 0.05, z=None)]
+            + [("unplug", m((0.55, -0.12, 0.09))), ("unplug", m((0.45, -0.05, 0.12)))],
+            pick_mode(True),
+        )
+    )
     order = rng.permutation(len(middle))
     cooler = Component(
-        "cpu_cooler", m((0.45, 0.04, 0.14)),
-        [(pt, m(p)) for pt, p in screws((0.45, 0.04, 0.15), 4, 0.04)], pick_mode(True),
+        "cpu_cooler",
+        m((0.45, 0.04, 0.14)),
+        [(pt, m(p)) for pt, p in screws((0.45, 0.04, 0.15), 4, 0.04)],
+        pick_mode(True),
     )
     board = Component(
-        "motherboard", m((0.50, 0.0, 0.04)),
+        "motherboard",
+        m((0.50, 0.0, 0.04)),
         [(pt, m(p)) for pt, p in screws((0.50, 0.0, 0.05), int(rng.integers(4, 7)), 0.12)],
         pick_mode(True),
     )
@@ -199,7 +229,11 @@ class Scheduler:
     """
 
     def __init__(
-        self, subject: Subject, layout: Layout, plan: Plan, robot: RobotScript,
+        self,
+        subject: Subject,
+        layout: Layout,
+        plan: Plan,
+        robot: RobotScript,
         rng: np.random.Generator,
     ):
         self.sub, self.lay, self.plan, self.robot, self.rng = subject, layout, plan, robot, rng
@@ -208,8 +242,11 @@ class Scheduler:
         s = layout.side
         self.center = np.array([subject.stance_x, rng.uniform(-0.04, 0.04)])
         self.human = HumanScript.start(
-            subject, self.center, layout.floor_z,
-            {h: self.rest_point(h) for h in ("l", "r")}, np.array([0.5, 0.0, 0.1]),
+            subject,
+            self.center,
+            layout.floor_z,
+            {h: self.rest_point(h) for h in ("l", "r")},
+            np.array([0.5, 0.0, 0.1]),
         )
         self.ready = layout.mirror((0.66, 0.08, 0.26))
         self.th = 0.0  # the person's clock: free from this time on
@@ -235,8 +272,9 @@ class Scheduler:
         """A human duration scaled by the subject's speed, with trial-to-trial variation."""
         return base * self.sub.speed * self.rng.uniform(0.85, 1.15)
 
-    def reach(self, hand: str, p: np.ndarray, t0: float, dur: float | None = None,
-              look: bool = True) -> float:
+    def reach(
+        self, hand: str, p: np.ndarray, t0: float, dur: float | None = None, look: bool = True
+    ) -> float:
         """Minimum-jerk reach of ``hand`` to ``p`` with a curved path; gaze leads the hand."""
         start = self.human.hand[hand].last
         dist = float(np.linalg.norm(p - start))
@@ -266,8 +304,9 @@ class Scheduler:
             return
         self.labels.append((t0, t1, name))
         if initiator is not None:
-            self.segments.append({"label": name, "t0": round(t0, 3), "t1": round(t1, 3),
-                                  "initiator": initiator})
+            self.segments.append(
+                {"label": name, "t0": round(t0, 3), "t1": round(t1, 3), "initiator": initiator}
+            )
 
     def rmove(self, name_or_idx: str | int, t0: float, speed: float = 1.0) -> float:
         """Robot move to a named or indexed task position; returns the arrival time."""
@@ -276,7 +315,7 @@ class Scheduler:
 
     def grasp_offset(self) -> np.ndarray:
         """Where the hand centre sits relative to the gripper tip in a handover (person's side)."""
-        return np.array([0.03, 0.0, -0.015]) + self.rng.normal(0, 0.005, 3)
+        return np.array([0.025, 0.0, -0.01]) + self.rng.normal(0, 0.004, 3)
 
     def wait_robot(self, t_release: float, reason: str) -> None:
         """The person waits until the robot releases them at ``t_release`` (+ a reaction delay)."""
@@ -316,13 +355,19 @@ class Scheduler:
         t = self.rmove("rack_above", self.tr)
         t = self.rmove("rack", t, 0.6)
         t = self.rmove("rack_above", t + 0.4, 0.6)  # gripper closes on the tool
-        self._robot_to_person(t, self.plan.names[f"tool_{self.tool_k % 12}"], "handover_r2h",
-                              initiator="robot", dest="home")
+        self._robot_to_person(
+            t,
+            self.plan.names[f"tool_{self.tool_k % 12}"],
+            "handover_r2h",
+            initiator="robot",
+            dest="home",
+        )
         self.tool_k += 1
         self.has_tool = True
 
-    def _robot_to_person(self, t_ready: float, hp: int, label: str, initiator: str,
-                         dest: str) -> None:
+    def _robot_to_person(
+        self, t_ready: float, hp: int, label: str, initiator: str, dest: str
+    ) -> None:
         """Robot-initiated handover at pose ``hp``; the person reaches a delay after it departs."""
         delta = self.delay()
         ts = max(t_ready, self.th - delta)
@@ -381,7 +426,7 @@ class Scheduler:
         """The person's dexterous steps on one component."""
         t0 = self.th
         steady = self.rng.uniform() < 0.6
-        non_goal = (self.lay.mirror((0.70, -0.14, 0.21)) if steady else self.rest_point(self.non))
+        non_goal = self.lay.mirror((0.70, -0.14, 0.21)) if steady else self.rest_point(self.non)
         self.reach(self.non, non_goal, t0, look=False)
         t = t0
         for pattern, p in comp.ops:
@@ -391,8 +436,12 @@ class Scheduler:
                 d = self.dur(2.2)
                 amp = self.rng.uniform(0.004, 0.01)
                 self.human.hand[self.dom].oscillate(
-                    t, t + d, np.array([amp, 0, 0]), np.array([0, amp, 0.002]),
-                    self.rng.uniform(1.5, 2.5))
+                    t,
+                    t + d,
+                    np.array([amp, 0, 0]),
+                    np.array([0, amp, 0.002]),
+                    self.rng.uniform(1.5, 2.5),
+                )
                 t = self.human.hand[self.dom].move(t + d - 0.3, 0.3, hp + [0, 0, 0.01])
             elif pattern == "unplug":
                 hp = p + np.array([0.02, 0.0, 0.03])
@@ -400,14 +449,16 @@ class Scheduler:
                 d = self.dur(1.3)
                 amp = self.rng.uniform(0.008, 0.02)
                 self.human.hand[self.dom].oscillate(
-                    t, t + d, np.array([0, 0, amp]), np.array([0.3 * amp, 0, 0]), 1.3)
+                    t, t + d, np.array([0, 0, amp]), np.array([0.3 * amp, 0, 0]), 1.3
+                )
                 t = self.human.hand[self.dom].move(t + d, self.dur(0.35), hp + [0.04, 0, 0.05])
             elif pattern == "latch":
                 hp = p + np.array([0.01, 0.0, 0.03])
                 t = self.reach(self.dom, hp, t + self.dur(0.1))
                 d = self.dur(0.8)
                 self.human.hand[self.dom].oscillate(
-                    t, t + d, np.array([0, 0, -0.008]), np.array([0, 0, 0.0]), 2.0)
+                    t, t + d, np.array([0, 0, -0.008]), np.array([0, 0, 0.0]), 2.0
+                )
                 t += d
             elif pattern == "lift":
                 t = self.reach(self.dom, p, t + self.dur(0.2))
@@ -424,31 +475,42 @@ class Scheduler:
         ts = max(self.tr, self.th + self.rng.uniform(0.2, 1.2))
         delta = self.delay(0.25, 0.7)
         t_react = ts + delta
-        near = comp.pos + np.array([0.06, 0.0, 0.09])
-        t = self.th
-        while t < t_react - 0.5:  # lingering small adjustments around the part
-            p = near + self.rng.normal(0, 0.02, 3)
-            t = self.reach(self.dom, p, t, look=True) + self.rng.uniform(0.0, 0.3)
+        near = comp.pos + np.array([0.06, 0.0, 0.09]) + self.rng.normal(0, 0.015, 3)
+        self.reach(self.dom, near, self.th)  # hand stays by the released part, then reacts
         self.label(self.th, t_react, "manipulate")
         t_hover = self.rmove(comp.hover, ts)
         self.look(None, t_react, robot=True)
         t_ret = self.dur(0.6)
         stepped = False
         if assist:
-            hold = self.lay.mirror((0.71, -0.16, 0.21)) if self.rng.uniform() < 0.6 else \
-                self.lay.mirror((0.56, -0.24, 0.21))
+            hold = (
+                self.lay.mirror((0.71, -0.16, 0.21))
+                if self.rng.uniform() < 0.6
+                else self.lay.mirror((0.56, -0.24, 0.21))
+            )
             self.reach(self.non, hold, t_react, t_ret, look=False)
-            self.reach(self.dom, self.rest_point(self.dom) + [0.0, 0.0, 0.1], t_react + 0.05,
-                       t_ret, look=False)
+            self.reach(
+                self.dom,
+                self.rest_point(self.dom) + [0.0, 0.0, 0.1],
+                t_react + 0.05,
+                t_ret,
+                look=False,
+            )
         else:
             for k, h in enumerate((self.dom, self.non)):
-                self.reach(h, self.rest_point(h) + [0.03, 0.0, 0.05], t_react + 0.05 * k, t_ret,
-                           look=False)
+                self.reach(
+                    h,
+                    self.rest_point(h) + [0.03, 0.0, 0.05],
+                    t_react + 0.05 * k,
+                    t_ret,
+                    look=False,
+                )
             self.human.lean.move(t_react, self.dur(0.7), -self.rng.uniform(0.08, 0.22))
             if self.rng.uniform() < 0.3:
                 stepped = True
-                self.human.step_to(t_react + 0.1, self.center + [self.rng.uniform(0.06, 0.1), 0.0],
-                                   self.dur(0.8))
+                self.human.step_to(
+                    t_react + 0.1, self.center + [self.rng.uniform(0.06, 0.1), 0.0], self.dur(0.8)
+                )
         t_clear = t_react + t_ret
         t_desc = max(t_hover, t_clear + 0.1)
         t = self.rmove(comp.grasp, t_desc, 0.4)
@@ -479,13 +541,13 @@ class Scheduler:
         self.t_drop = 0.0
         self.idle(self.rng.uniform(1.0, 2.5))
         comps = self.plan.components
-        for i, comp in enumerate(comps):
+        for comp in comps:
             if self.th > t_end:
                 break
             needs_tool = any(p == "screw" for p, _ in comp.ops)
             if needs_tool and not self.has_tool:
                 self.r2h_tool()
-            elif (not needs_tool and self.has_tool and self.rng.uniform() < 0.5):
+            elif not needs_tool and self.has_tool and self.rng.uniform() < 0.5:
                 hp = self.plan.names[f"tool_{self.tool_k % 12}"]
                 self.tool_k += 1
                 self.h2r(hp, "rack")
@@ -511,5 +573,5 @@ class Scheduler:
         ev = np.zeros(n_frames, dtype=np.int64)
         for t0, t1, name in sorted(self.labels, key=lambda x: _PRIORITY[x[2]]):
             i0, i1 = int(np.ceil(t0 * fps)), int(np.ceil(t1 * fps))
-            ev[max(i0, 0):max(min(i1, n_frames), 0)] = _PRIORITY[name]
+            ev[max(i0, 0) : max(min(i1, n_frames), 0)] = _PRIORITY[name]
         return ev

@@ -1,0 +1,166 @@
+"""Interaction probe: how much does the robot's past tell about the person's future?
+
+Two ridge regressions on DCT features, fit on the training split and scored on held-out windows:
+
+* human-only: features = ``to_dct(pad_last_frame(human_obs_flat, T), L)`` flattened (L x 3J);
+* robot-informed: the same plus ``to_dct(pad_last_frame(robot_obs_flat, T), L)`` (L x 3K).
+
+Both predict the T_p future frames as offsets from the last observed pose. Features are
+standardised on the training windows and the ridge penalty is ``ridge * n_train`` (the mean
+eigenvalue of the standardised Gram matrix times ``ridge``). The normal equations are accumulated
+over chunks of windows, so the full study fits in memory. Scores use the project's ADE (per frame
+the L2 norm of the flattened 3J error, mean over frames, mean over windows). The per-event
+breakdown labels each window by the most interactive event among its future frames
+(``handover_r2h > handover_h2r > assist > avoid > wait > manipulate > idle``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import torch
+
+from prediflow.data.trial import Trial
+from prediflow.data.windows import fixed_windows
+from prediflow.ops.dct import to_dct
+from prediflow.ops.padding import pad_last_frame
+
+RANK = ("handover_r2h", "handover_h2r", "assist", "avoid", "wait", "manipulate", "idle")
+
+
+def _chunks(
+    trials: list[Trial], t_obs: int, t_pred: int, stride: int, n_dct: int, chunk: int = 2048
+) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]]:
+    """Yield ``(human features, robot features, future offsets, labels)`` per chunk of windows."""
+    T = t_obs + t_pred
+    idx = fixed_windows(trials, T, stride)  # (W, 2)
+    if len(idx) == 0:
+        raise ValueError(f"no trial is long enough for a window of {T} frames")
+    for c in range(0, len(idx), chunk):
+        part = idx[c : c + chunk]
+        W = len(part)
+        hum = np.stack([trials[i].human[s : s + T] for i, s in part]).reshape(W, T, -1)
+        rob = np.stack([trials[i].robot[s : s + T] for i, s in part]).reshape(W, T, -1)
+        hum, rob = hum.astype(np.float64), rob.astype(np.float64)  # (W, T, 3J), (W, T, 3K)
+        f_h = to_dct(pad_last_frame(torch.from_numpy(hum[:, :t_obs]), T), n_dct)
+        f_r = to_dct(pad_last_frame(torch.from_numpy(rob[:, :t_obs]), T), n_dct)
+        y = (hum[:, t_obs:] - hum[:, t_obs - 1 : t_obs]).reshape(W, -1)  # (W, T_p * 3J)
+        labels = []
+        for i, s in part:
+            tr = trials[i]
+            present = (
+                set()
+                if tr.events is None
+                else {tr.event_names[e] for e in np.unique(tr.events[s + t_obs : s + T])}
+            )
+            labels.append(next((n for n in RANK if n in present), "idle"))
+        yield f_h.reshape(W, -1).numpy(), f_r.reshape(W, -1).numpy(), y, labels
+
+
+class _Ridge:
+    """Ridge regression from accumulated sufficient statistics (standardised features)."""
+
+    def __init__(self, d: int, k: int):
+        self.n, self.sx, self.sxx = 0, np.zeros(d), np.zeros((d, d))
+        self.sy, self.sxy = np.zeros(k), np.zeros((d, k))
+
+    def add(self, x: np.ndarray, y: np.ndarray) -> None:
+        self.n += len(x)
+        self.sx += x.sum(0)
+        self.sxx += x.T @ x
+        self.sy += y.sum(0)
+        self.sxy += x.T @ y
+
+    def solve(self, ridge: float) -> None:
+        n = self.n
+        self.mu, self.ym = self.sx / n, self.sy / n
+        cov = self.sxx - n * np.outer(self.mu, self.mu)  # centred Gram
+        cxy = self.sxy - n * np.outer(self.mu, self.ym)
+        self.sd = np.sqrt(np.maximum(np.diag(cov) / n, 0.0)) + 1e-8
+        gram = cov / np.outer(self.sd, self.sd)
+        w_std = np.linalg.solve(gram + ridge * n * np.eye(len(gram)), cxy / self.sd[:, None])
+        self.w = w_std / self.sd[:, None]  # back to raw feature units
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.mu) @ self.w + self.ym
+
+
+def _ade(pred: np.ndarray, y: np.ndarray, t_pred: int) -> np.ndarray:
+    err = (pred - y).reshape(len(y), t_pred, -1)
+    return np.linalg.norm(err, axis=-1).mean(-1)  # (W,)
+
+
+def interaction_probe(
+    trials: list[Trial],
+    t_obs: int = 30,
+    t_pred: int = 120,
+    n_dct: int = 20,
+    stride: int = 30,
+    ridge: float = 1e-2,
+) -> dict:
+    """Compare a robot-informed and a human-only linear predictor on held-out windows.
+
+    Args:
+        trials: trials with ``split`` set and a robot stream.
+        t_obs: observed frames.
+        t_pred: predicted frames.
+        n_dct: DCT coefficients kept of the padded observation.
+        stride: window stride of the held-out windows (training windows use ``stride // 3``).
+        ridge: penalty relative to the number of training windows (features standardised).
+
+    Returns:
+        ``{split: {"ade_human", "ade_robot", "gain" (= 1 - ade_robot / ade_human), "n",
+        "per_event": {label: {same keys}}}}`` for ``val``, ``test`` and ``heldout`` (both
+        pooled); splits without trials are left out.
+
+    Raises:
+        ValueError: without training trials or robot streams.
+    """
+    train = [t for t in trials if t.split == "train"]
+    if not train:
+        raise ValueError("interaction_probe needs training trials")
+    if any(t.robot is None for t in trials):
+        raise ValueError("interaction_probe needs a robot stream in every trial")
+    fit_h = fit_r = None
+    for f_h, f_r, y, _ in _chunks(train, t_obs, t_pred, max(stride // 3, 1), n_dct):
+        if fit_h is None:
+            fit_h = _Ridge(f_h.shape[1], y.shape[1])
+            fit_r = _Ridge(f_h.shape[1] + f_r.shape[1], y.shape[1])
+        fit_h.add(f_h, y)
+        fit_r.add(np.concatenate([f_h, f_r], 1), y)
+    fit_h.solve(ridge)
+    fit_r.solve(ridge)
+
+    def summary(e_h: np.ndarray, e_r: np.ndarray) -> dict:
+        h, r = float(e_h.mean()), float(e_r.mean())
+        return {"ade_human": h, "ade_robot": r, "gain": 1.0 - r / h, "n": len(e_h)}
+
+    out, pooled = {}, {"h": [], "r": [], "lab": []}
+    for split in ("val", "test"):
+        held = [t for t in trials if t.split == split]
+        if not held:
+            continue
+        e_h, e_r, lab = [], [], []
+        for f_h, f_r, y, labels in _chunks(held, t_obs, t_pred, stride, n_dct):
+            e_h.append(_ade(fit_h.predict(f_h), y, t_pred))
+            e_r.append(_ade(fit_r.predict(np.concatenate([f_h, f_r], 1)), y, t_pred))
+            lab += labels
+        pooled["h"] += e_h
+        pooled["r"] += e_r
+        pooled["lab"] += lab
+        out[split] = (np.concatenate(e_h), np.concatenate(e_r), np.array(lab))
+    if pooled["h"]:
+        out["heldout"] = (
+            np.concatenate(pooled["h"]),
+            np.concatenate(pooled["r"]),
+            np.array(pooled["lab"]),
+        )
+    result = {}
+    for split, (e_h, e_r, lab) in out.items():
+        res = summary(e_h, e_r)
+        res["per_event"] = {
+            n: summary(e_h[lab == n], e_r[lab == n]) for n in RANK if (lab == n).any()
+        }
+        result[split] = res
+    return result
