@@ -28,6 +28,9 @@ robot_cond: false
 agg: mean
 ckpt_path: null
 refiner: null
+# Sample the (diffusion) predictor with this many DDIM steps at evaluation (null: as trained),
+# e.g. eval_ddim_steps=100 to time the 100-step teacher of the SwiftDiff comparison.
+eval_ddim_steps: null
 
 eval:
   n: 50

@@ -6,6 +6,8 @@ then scores with :class:`~prediflow.metrics.accumulator.MotionMetrics`:
 - ``model``: the refined samples (S = N or N·M);
 - ``predictor``: the raw N coarse samples (the predictor alone);
 - ``sample_mean``: the mean of the N coarse samples used as one prediction;
+- ``last_frame``: the constant-pose baseline, the last observed frame held for the whole future
+  (exact, in the time domain);
 - ``shrink@λ``: the coarse samples shrunk toward their mean, ``x̄ + λ (x − x̄)``, for each λ of a
   grid; the caller tunes λ on the validation split (averaging residuals contracts samples too,
   so a refiner's gain on median/worst errors must be shown beyond what shrinkage buys).
@@ -85,7 +87,8 @@ def evaluate_split(
     groups = dm.groups(split)
     fps, t_obs = dm.fps, dm.spec.t_obs
     use_robot = robot_links is not None and ds.with_robot
-    names = ["model", "predictor", "sample_mean", *[f"shrink@{lam:g}" for lam in shrink_grid]]
+    names = ["model", "predictor", "sample_mean", "last_frame",
+             *[f"shrink@{lam:g}" for lam in shrink_grid]]
     if model.refiner is None:
         names.remove("model")
     meters = {
@@ -122,6 +125,8 @@ def evaluate_split(
             meters["predictor"].update(x_init, **upd)
             mean = x_init.mean(dim=1, keepdim=True)  # (B, 1, T_p, J, 3)
             meters["sample_mean"].update(mean, **upd)
+            held = human[:, t_obs - 1 : t_obs].expand_as(gt)[:, None]  # (B, 1, T_p, J, 3)
+            meters["last_frame"].update(held, **upd)
             for lam in shrink_grid:
                 meters[f"shrink@{lam:g}"].update(mean + lam * (x_init - mean), **upd)
             refine_residuals = getattr(model.refiner, "refine_residuals", None)

@@ -10,7 +10,7 @@ data:
   samples_per_epoch: 8192
   batch_size: 256
   eval_batch_size: 64
-  max_eval_windows: 240
+  max_eval_windows: 160
 
 trainer:
   max_epochs: 12

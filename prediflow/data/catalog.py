@@ -43,7 +43,7 @@ def _plain(cfg: Any) -> Any:
 
 
 def code_digest(target: str) -> str:
-    """Hash of the source code that produces a dataset (the ``_target_``'s module folder).
+    """Hash of the source code that produces a dataset (the ``_target_``'s module or package).
 
     A cache built by an older simulator or reader is then never mistaken for a current one.
     """
@@ -57,8 +57,11 @@ def code_digest(target: str) -> str:
     path = Path(getattr(module, "__file__", "") or "")
     if not path.is_file():
         return "unknown"
+    # A reader module of this folder is hashed alone; a sub-package (the simulator) as a whole.
+    here = Path(__file__).resolve().parent
+    files = [path] if path.resolve().parent == here else sorted(path.parent.glob("*.py"))
     digest = hashlib.sha1()
-    for f in sorted(path.parent.glob("*.py")):
+    for f in files:
         digest.update(f.name.encode() + f.read_bytes())
     return digest.hexdigest()[:12]
 
@@ -71,13 +74,17 @@ def source_key(source: Any) -> str:
     return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
 
-def load_source(source: Any, cache_dir: str | Path | None, name: str) -> list[Trial]:
+def load_source(
+    source: Any, cache_dir: str | Path | None, name: str, key: str | None = None
+) -> list[Trial]:
     """Instantiate a source config, reading or writing its cache.
 
     Args:
         source: mapping with ``_target_`` and the callable's keyword arguments.
         cache_dir: cache root; ``None`` disables caching.
         name: dataset name used in the cache folder.
+        key: the cache key (default: :func:`source_key` of ``source`` now); callers that must
+            see one dataset for their whole life pass the key they computed once.
 
     Returns:
         The trials, each with its split set.
@@ -91,7 +98,7 @@ def load_source(source: Any, cache_dir: str | Path | None, name: str) -> list[Tr
         )
     if cache_dir is None:
         return list(instantiate(source))
-    folder = Path(cache_dir) / f"{name}-{source_key(source)}"
+    folder = Path(cache_dir) / f"{name}-{key or source_key(source)}"
     if (folder / "manifest.json").is_file():
         log.info("reading cached trials from %s", folder)
         return load_trial_dir(folder)

@@ -134,17 +134,21 @@ class HRCDataModule(L.LightningDataModule):
         self.eval_windows: dict[str, np.ndarray] = {}
         self._mm: dict[str, list[np.ndarray]] = {}
         self._generator = torch.Generator().manual_seed(self.seed)
+        # Fixed once: the data a module serves (and the signature stored in checkpoints) cannot
+        # change under a running job, even if the simulator's code is edited meanwhile.
+        self.source_key = source_key(source)
 
     # ----------------------------------------------------------------------------- set-up
     def prepare_data(self) -> None:
-        """Build (or read) the trial cache once."""
-        load_source(self.source, self.cache_dir, self.name)
+        """Build (or read) the trial cache once (Lightning calls this at every ``fit``)."""
+        if not self.trials:
+            load_source(self.source, self.cache_dir, self.name, self.source_key)
 
     def setup(self, stage: str | None = None) -> None:
         """Load trials, check them against the config and index the windows."""
         if self.trials:
             return
-        trials = load_source(self.source, self.cache_dir, self.name)
+        trials = load_source(self.source, self.cache_dir, self.name, self.source_key)
         self._check(trials)
         for split in ("train", "val", "test"):
             self.trials[split] = [t for t in trials if t.split == split]
@@ -218,7 +222,7 @@ class HRCDataModule(L.LightningDataModule):
         """Hash identifying the data and window protocol (stored in checkpoints)."""
         blob = json.dumps(
             {
-                "source": source_key(self.source),
+                "source": self.source_key,
                 "fps": self.fps,
                 "t_obs": self.spec.t_obs,
                 "t_pred": self.spec.t_pred,

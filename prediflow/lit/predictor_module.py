@@ -9,15 +9,13 @@ gets evaluated and saved.
 from __future__ import annotations
 
 import copy
-import math
 from typing import Any
 
 import lightning as L
 import torch
 from torch import Tensor, nn
-from torch.optim.lr_scheduler import LambdaLR
 
-from prediflow.lit.schedule import warmup_cosine
+from prediflow.lit.schedule import ema_update, warmup_cosine_optimizer
 from prediflow.pipeline import flatten_poses
 
 
@@ -70,13 +68,8 @@ class PredictorModule(L.LightningModule):
         return loss
 
     def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
-        if self.ema is None:
-            return
-        with torch.no_grad():
-            for e, p in zip(self.ema.parameters(), self.target.parameters(), strict=True):
-                e.lerp_(p, 1.0 - self.ema_decay)
-            for e, b in zip(self.ema.buffers(), self.target.buffers(), strict=True):
-                e.copy_(b)
+        if self.ema is not None:
+            ema_update(self.ema, self.target, self.ema_decay)
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         gen = torch.Generator(device=self.device).manual_seed(batch_idx)
@@ -85,8 +78,10 @@ class PredictorModule(L.LightningModule):
 
     def configure_optimizers(self) -> dict[str, Any]:
         params = [p for p in self.trainee.parameters() if p.requires_grad]
-        opt = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
-        total = max(int(self.trainer.estimated_stepping_batches), 1)
-        warm = int(math.ceil(self.warmup_frac * total))
-        sched = LambdaLR(opt, lambda s: warmup_cosine(s, total, warm))
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        return warmup_cosine_optimizer(
+            params,
+            self.lr,
+            self.weight_decay,
+            self.warmup_frac,
+            self.trainer.estimated_stepping_batches,
+        )

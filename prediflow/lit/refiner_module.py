@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import copy
 import logging
-import math
 from typing import Any
 
 import lightning as L
 import torch
 from torch import Tensor, nn
-from torch.optim.lr_scheduler import LambdaLR
 
 from prediflow.flow.path import estimate_alpha
-from prediflow.lit.schedule import warmup_cosine
+from prediflow.lit.schedule import ema_update, warmup_cosine_optimizer
 from prediflow.metrics.accumulator import MotionMetrics
 from prediflow.pipeline import PrediFlow, flatten_poses
 
@@ -137,24 +135,19 @@ class RefinerModule(L.LightningModule):
         return loss
 
     def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
-        if self.ema is None:
-            return
-        decay = self.ema_decay
-        with torch.no_grad():
-            for e, p in zip(self.ema.parameters(), self.model.refiner.parameters(), strict=True):
-                e.lerp_(p, 1.0 - decay)
-            for e, b in zip(self.ema.buffers(), self.model.refiner.buffers(), strict=True):
-                e.copy_(b)
+        if self.ema is not None:
+            ema_update(self.ema, self.model.refiner, self.ema_decay)
 
     def configure_optimizers(self) -> dict[str, Any]:
         params = [p for p in self.model.refiner.parameters() if p.requires_grad]
-        opt = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
-        total = max(int(self.trainer.estimated_stepping_batches), 1)
-        warm = int(math.ceil(self.warmup_frac * total))
-        sched = LambdaLR(opt, lambda s: warmup_cosine(s, total, warm))
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        return warmup_cosine_optimizer(
+            params,
+            self.lr,
+            self.weight_decay,
+            self.warmup_frac,
+            self.trainer.estimated_stepping_batches,
+        )
 
-    # ------------------------------------------------------------------ validation
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         model = self.eval_model()
         human = batch["human"]

@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
+from typing import Any
+
+import torch
+from torch import nn
+from torch.optim.lr_scheduler import LambdaLR
 
 
 def warmup_cosine(
@@ -18,3 +24,27 @@ def warmup_cosine(
     span = max(total_steps - warmup_steps, 1)
     progress = min(max(step - warmup_steps, 0) / span, 1.0)
     return min_factor + (1.0 - min_factor) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def warmup_cosine_optimizer(
+    params: Iterable[nn.Parameter],
+    lr: float,
+    weight_decay: float,
+    warmup_frac: float,
+    total_steps: int,
+) -> dict[str, Any]:
+    """AdamW with :func:`warmup_cosine` stepped per batch, in Lightning's return format."""
+    opt = torch.optim.AdamW(list(params), lr=lr, weight_decay=weight_decay)
+    total = max(int(total_steps), 1)
+    warm = int(math.ceil(warmup_frac * total))
+    sched = LambdaLR(opt, lambda s: warmup_cosine(s, total, warm))
+    return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+
+@torch.no_grad()
+def ema_update(ema: nn.Module, model: nn.Module, decay: float) -> None:
+    """``ema ← decay·ema + (1 − decay)·model`` for parameters; buffers are copied."""
+    for e, p in zip(ema.parameters(), model.parameters(), strict=True):
+        e.lerp_(p, 1.0 - decay)
+    for e, b in zip(ema.buffers(), model.buffers(), strict=True):
+        e.copy_(b)

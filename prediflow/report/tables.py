@@ -315,8 +315,16 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
                     ],
                 )
             )
+        # The constant-pose baseline does not depend on the predictor: one row.
+        for g in [*refs, *preds]:
+            get = _getter(g, "baselines/last_frame/")
+            if _has_bmw(get):
+                base_rows.append(
+                    Row("Constant pose (last observed frame held)", [Cell((None,)), *_bmw_cells(get)])
+                )
+                break
         done: set[object] = set()
-        for g in refs:
+        for g in [*refs, *preds]:
             pred = _cfg(g, "predictor")
             if pred in done:
                 continue

@@ -95,9 +95,13 @@ def check_run_config(cfg: DictConfig) -> None:
         )
 
 
-def predictor_cache_path(cfg: DictConfig, signature: str) -> Path:
-    """Where ``predictor.ckpt=auto`` keeps the predictor for this data + predictor config."""
-    pcfg = plain(cfg.predictor)
-    pcfg.pop("ckpt", None)
-    name = pcfg.get("name", "predictor")
-    return Path(cfg.paths.cache_dir) / "predictors" / f"{name}-{signature}-{config_hash(pcfg)}.pt"
+def predictor_cache_path(pcfg: Any, cache_dir: str | Path, signature: str) -> Path:
+    """Where ``predictor.ckpt=auto`` keeps the predictor for this data + predictor config.
+
+    The key hashes the resolved predictor config without ``ckpt``, so any change of
+    architecture, sizes or training recipe gives another file.
+    """
+    key = dict(plain(pcfg))
+    key.pop("ckpt", None)
+    name = key.get("name", "predictor")
+    return Path(cache_dir) / "predictors" / f"{name}-{signature}-{config_hash(key)}.pt"

@@ -31,7 +31,13 @@ from prediflow.lit.checkpoints import check_data_signature, load_model_file, sav
 from prediflow.lit.predictor_module import PredictorModule
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import PrediFlow
-from prediflow.tasks.build import build_predictor_net, config_hash, dims_of, plain
+from prediflow.tasks.build import (
+    build_predictor_net,
+    config_hash,
+    dims_of,
+    plain,
+    predictor_cache_path,
+)
 from prediflow.tasks.common import build_callbacks, build_loggers, close_loggers, write_json
 
 log = logging.getLogger(__name__)
@@ -225,13 +231,7 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
     ckpt = pcfg.get("ckpt", "auto")
     if ckpt not in (None, "auto"):
         return load_predictor_file(ckpt, dm)
-    key = dict(pcfg)
-    key.pop("ckpt", None)
-    path = (
-        Path(cfg.paths.cache_dir)
-        / "predictors"
-        / f"{pcfg.get('name', 'predictor')}-{dm.signature()}-{config_hash(key)}.pt"
-    )
+    path = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature())
     if path.is_file():
         log.info("reusing predictor %s", path)
         return load_predictor_file(path, dm)
@@ -283,13 +283,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             predictor,
         )
         if pcfg.get("ckpt") == "auto":
-            key = dict(pcfg)
-            key.pop("ckpt", None)
-            cache = (
-                Path(cfg.paths.cache_dir)
-                / "predictors"
-                / f"{pcfg['name']}-{dm.signature()}-{config_hash(key)}.pt"
-            )
+            cache = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature())
             if not cache.is_file():
                 save_model_file(
                     cache, "predictor", {"predictor": pcfg}, dm.signature(), dims, predictor
@@ -299,6 +293,10 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         predictor = obtain_predictor(cfg, dm)
     else:
         raise ValueError(f"mode must be 'train' or 'eval', got {cfg.mode!r}")
+    if cfg.get("eval_ddim_steps") is not None:
+        if not hasattr(predictor, "ddim_steps"):
+            raise ValueError(f"eval_ddim_steps: {cfg.predictor.name} has no DDIM sampler")
+        predictor.ddim_steps = int(cfg.eval_ddim_steps)
     model = PrediFlow(
         FrozenPredictor(predictor),
         None,
@@ -313,6 +311,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     else:
         metrics = evaluate_model(cfg_eval, model, dm, int(cfg.eval.n), 1, "mean")
         metrics["config"] = run_summary(cfg_eval)
+        metrics["config"]["ddim_steps"] = getattr(predictor, "ddim_steps", None)
         metrics["wall_s"] = time.perf_counter() - start
     write_json(out_dir / "metrics.json", metrics)
     close_loggers(loggers)

@@ -67,6 +67,7 @@ def evaluate_model(
     for split, res in raw.items():
         baselines.setdefault("predictor", {})[split] = res["predictor"]
         baselines.setdefault("sample_mean", {})[split] = res["sample_mean"]
+        baselines.setdefault("last_frame", {})[split] = res["last_frame"]
         if lam is not None:
             baselines.setdefault("shrink", {})[split] = dict(
                 res[f"shrink@{lam:g}"], shrink_factor=lam
