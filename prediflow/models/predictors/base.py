@@ -70,6 +70,33 @@ class Predictor(nn.Module):
         """(..., L, D) coefficients -> (..., T, D) low-pass frames with the stored matrix."""
         return self.dct_m.to(y.dtype).T @ y
 
+    def offset(self, cond: Tensor) -> Tensor:
+        """The pose the model works relative to: (B, L, D) condition -> (B, D).
+
+        The last frame of the low-passed padded observation (the held last observed pose, up to
+        the DCT's ringing). It is a function of the condition alone, so training and sampling
+        centre identically. Positions are absolute in the robot-base frame, so without centring
+        the first DCT coefficient is ~sqrt(T)·1 m ≈ 12: far off the unit scale diffusion
+        schedules assume (the anchors avoid it with root-relative poses).
+        """
+        return self.to_time(cond)[..., -1, :]
+
+    def shift(self, offset: Tensor) -> Tensor:
+        """DCT coefficients of a constant pose over the window: (B, D) -> (B, L, D)."""
+        ones = self.dct_m.to(offset.dtype).sum(dim=-1)  # (L,) = D_L @ 1
+        return ones[:, None] * offset[..., None, :]
+
+    def center_window(self, x_full: Tensor) -> tuple[Tensor, Tensor]:
+        """(B, T, D) window -> ``(window - offset (B, T, D), centred condition (B, L, D))``."""
+        if x_full.shape[-2:] != (self.n_frames, self.dim):
+            raise ValueError(
+                f"expected (B, {self.n_frames}, {self.dim}) windows, got {tuple(x_full.shape)}"
+            )
+        cond = self.condition(x_full[:, : self.t_obs])  # (B, L, D)
+        off = self.offset(cond)  # (B, D)
+        return x_full - off[:, None], cond - self.shift(off)
+
+    @torch.no_grad()
     def sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
         """Draw N completed full-window predictions.
 
@@ -81,6 +108,17 @@ class Predictor(nn.Module):
         Returns:
             (B, N, L, D) DCT coefficients of the full window.
         """
+        if cond.dim() != 3 or cond.shape[-2:] != (self.n_coeffs, self.dim):
+            raise ValueError(
+                f"cond must be (B, {self.n_coeffs}, {self.dim}), got {tuple(cond.shape)}"
+            )
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        shift = self.shift(self.offset(cond))  # (B, L, D)
+        return self._sample(cond - shift, n, generator) + shift[:, None]
+
+    def _sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
+        """Sample in centred coordinates: (B, L, D) centred condition -> (B, N, L, D)."""
         raise NotImplementedError
 
     def loss(self, x_full: Tensor, generator: torch.Generator | None = None) -> Tensor:
@@ -96,13 +134,9 @@ class Predictor(nn.Module):
         raise NotImplementedError
 
     def split_window(self, x_full: Tensor) -> tuple[Tensor, Tensor]:
-        """(B, T, D) window -> ``(x0 (B, L, D), cond (B, L, D))`` for DCT-space training."""
-        if x_full.shape[-2:] != (self.n_frames, self.dim):
-            raise ValueError(
-                f"expected (B, {self.n_frames}, {self.dim}) windows, got {tuple(x_full.shape)}"
-            )
-        cond = self.condition(x_full[:, : self.t_obs])  # (B, L, D)
-        return self.to_dct(x_full), cond
+        """(B, T, D) window -> centred ``(x0 (B, L, D), cond (B, L, D))`` for DCT training."""
+        x_c, cond_c = self.center_window(x_full)
+        return self.to_dct(x_c), cond_c
 
     @torch.no_grad()
     def predict(
@@ -155,8 +189,8 @@ class DiffusionPredictor(Predictor):
         self.p_uncond = p_uncond
 
     @torch.no_grad()
-    def sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
-        """DDIM + mask completion; see :meth:`Predictor.sample`."""
+    def _sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
+        """DDIM + mask completion in centred coordinates; see :meth:`Predictor.sample`."""
         return self.diffusion.ddim_sample(
             self.net, cond, n, self.t_obs, self.n_frames, self.ddim_steps, generator
         )

@@ -262,7 +262,7 @@ class DLow(Predictor):
         return self.vae.decode(h_x, z.reshape(B * N, -1), last).view(B, N, self.t_pred, -1)
 
     @torch.no_grad()
-    def sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
+    def _sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
         """Decode N codes and return the full-window DCT; see :meth:`Predictor.sample`.
 
         The history of the window is the low-passed padded observation, the future the decoded
@@ -277,8 +277,8 @@ class DLow(Predictor):
 
     def loss(self, x_full: Tensor, generator: torch.Generator | None = None) -> Tensor:
         """VAE loss (stage ``"vae"``) or DLow loss (stage ``"dlow"``) on (B, T, D) windows."""
-        _, cond = self.split_window(x_full)
-        hist, y = self.history(cond), x_full[:, self.t_obs :]  # (B, T_o, D), (B, T_p, D)
+        x_c, cond = self.center_window(x_full)
+        hist, y = self.history(cond), x_c[:, self.t_obs :]  # (B, T_o, D), (B, T_p, D)
         if self.stage == "vae":
             return self.vae.vae_loss(hist, y, self.beta, self.lambda_v, generator)
         return self.dlow_loss(hist, y, generator)

@@ -185,7 +185,7 @@ class SwiftDiff(Predictor):
         )
 
     @torch.no_grad()
-    def sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
+    def _sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
         """One step + mask completion with ``prev_t = 0``; see :meth:`Predictor.sample`."""
         return self.sample_one_step(cond, n, generator)
 

@@ -139,11 +139,11 @@ class TransFusion(DiffusionPredictor):
         self.t_star = self.diffusion.last_timestep(one_step_ddim_steps)
 
     @torch.no_grad()
-    def sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
+    def _sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
         """DDIM + mask completion, or one step when ``one_step``; (B, L, D) -> (B, N, L, D)."""
         if self.one_step:
             return self.sample_one_step(cond, n, generator)
-        return super().sample(cond, n, generator)
+        return super()._sample(cond, n, generator)
 
     def sample_one_step(
         self,
