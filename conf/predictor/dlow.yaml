@@ -3,6 +3,8 @@
 name: dlow
 ckpt: auto
 net:
+  # Motion relative to the last observed pose, in units of 10 cm (about unit variance).
+  data_scale: 0.1
   _target_: prediflow.models.predictors.dlow.DLow
   nk: 50
   nz: ${size.dlow.nz}

@@ -3,6 +3,8 @@
 name: humanmac
 ckpt: auto
 net:
+  # Motion relative to the last observed pose, in units of 10 cm (about unit variance).
+  data_scale: 0.1
   _target_: prediflow.models.predictors.humanmac.HumanMAC
   latent: ${size.humanmac.latent}
   depth: ${size.humanmac.depth}

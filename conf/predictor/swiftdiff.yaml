@@ -8,6 +8,8 @@ defaults:
 name: swiftdiff
 ckpt: auto
 net:
+  # Motion relative to the last observed pose, in units of 10 cm (about unit variance).
+  data_scale: 0.1
   _target_: prediflow.models.predictors.swiftdiff.SwiftDiff
   latent: ${size.swiftdiff.latent}
   depth: ${size.swiftdiff.depth}

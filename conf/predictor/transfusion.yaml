@@ -3,6 +3,8 @@
 name: transfusion
 ckpt: auto
 net:
+  # Motion relative to the last observed pose, in units of 10 cm (about unit variance).
+  data_scale: 0.1
   _target_: prediflow.models.predictors.transfusion.TransFusion
   latent: ${size.transfusion.latent}
   depth: ${size.transfusion.depth}

@@ -228,8 +228,16 @@ def synthesize_pose(
             out[f"{s}_shoulder"] = clav + _rot(R_c, [0.0, sgn * b["shoulder_w"], 0.0])
         return out
 
+    # Proxemic reflex: the trunk leans away from the robot's tool tip as it comes close to the
+    # chest, one reaction delay later (the person follows what they saw the robot do).
+    chest_ref = np.concatenate([feet_mid, np.full((T, 1), 0.45)], -1)
+    prox = np.clip((0.85 - np.linalg.norm(robot_tip - chest_ref, axis=-1)) / 0.4, 0.0, 1.0)
+    lag = int(round(subject.delay * fps))
+    prox = np.concatenate([np.full(lag, prox[0]), prox[: T - lag]])
+    prox = gaussian_filter1d(prox, 0.1 * fps)
+
     # Lean: the smallest lean on a grid that brings both hand targets within comfortable reach.
-    base = 0.06 + subject.lean_pref + lean_extra
+    base = np.maximum(0.06 + subject.lean_pref + lean_extra - subject.avoid_gain * prox, -0.25)
     reach = 0.93 * (b["upper_arm"] + b["forearm"]) + 0.9 * b["hand"]
     grid = np.linspace(-0.3, 1.1, 15)
     excess = np.stack(

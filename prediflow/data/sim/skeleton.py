@@ -54,6 +54,7 @@ class Subject:
         p_wait: probability of waiting for the robot to finish a placement before the next step.
         p_offer: probability that the person, not the robot, starts a human-to-robot handover.
         fidget: amplitude of idle sway in metres.
+        avoid_gain: how far (radians) the trunk leans away from a robot tool tip at the chest.
         bones: segment lengths, see :func:`sample_subjects`.
     """
 
@@ -72,6 +73,7 @@ class Subject:
     p_offer: float
     fidget: float
     bones: dict
+    avoid_gain: float = 0.15
 
     def to_dict(self) -> dict:
         """JSON-ready form (for ``Trial.meta``)."""
@@ -135,6 +137,7 @@ def sample_subjects(n: int, rng: np.random.Generator) -> list[Subject]:
                 p_offer=float(rng.uniform(0.15, 0.45)),
                 fidget=float(rng.uniform(0.004, 0.012)),
                 bones=bones,
+                avoid_gain=float(rng.uniform(0.15, 0.3)),
             )
         )
     return subjects

@@ -17,7 +17,7 @@ from prediflow.data.trial import Trial
 
 log = logging.getLogger(__name__)
 
-SIM_VERSION = "hrc_sim/1"
+SIM_VERSION = "hrc_sim/2"
 
 
 def assign_subjects(split: tuple[int, int, int], n_subjects: int) -> list[tuple[str, int]]:

@@ -107,7 +107,7 @@ def plan_disassembly(rng: np.random.Generator, layout: Layout, subject: Subject)
             "side_panel",
             m((0.52, 0.0, 0.21)),
             [("screw", m((0.35, y, 0.2))) for y in panel_y] + [("lift", m((0.62, 0.0, 0.22)))],
-            "h2r" if u() < 0.65 else "aside",
+            ["h2r", "pick_avoid", "aside"][int(np.searchsorted([0.45, 0.8], u()))],
         )
     )
     middle: list[Component] = []
@@ -159,7 +159,7 @@ def plan_disassembly(rng: np.random.Generator, layout: Layout, subject: Subject)
                 m(c),
                 [("unplug", m((0.47, c[1] * 0.5, 0.08)))]
                 + [(pt, m(p)) for pt, p in screws(c, 4, 0.045)],
-                "h2r" if u() < 0.6 else pick_mode(False),
+                "h2r" if u() < 0.45 else pick_mode(False),
             )
         )
     for k in range(int(rng.integers(2, 6))):
@@ -170,7 +170,7 @@ def plan_disassembly(rng: np.random.Generator, layout: Layout, subject: Subject)
                 f"cable_{k}",
                 (a + b) / 2,
                 [("unplug", a), ("unplug", b)],
-                "h2r" if u() < 0.6 else "pick_avoid",
+                "h2r" if u() < 0.4 else "pick_avoid",
             )
         )
     middle.append(
@@ -254,6 +254,7 @@ class Scheduler:
         self.has_tool = False
         self.tool_k = 0
         self.segments: list[dict] = []
+        self.pending: dict | None = None  # a robot pick the person has not reacted to yet
         self.labels: list[tuple[float, float, str]] = []
         self._s = s
 
@@ -272,6 +273,11 @@ class Scheduler:
         """A human duration scaled by the subject's speed, with trial-to-trial variation."""
         return base * self.sub.speed * self.rng.uniform(0.85, 1.15)
 
+    def reach_dur(self, hand: str, p: np.ndarray) -> float:
+        """A natural duration for a reach of ``hand`` from its current goal to ``p``."""
+        dist = float(np.linalg.norm(p - self.human.hand[hand].last))
+        return float(np.clip(self.dur(0.35 + 0.9 * dist), 0.35, 1.8))
+
     def reach(
         self, hand: str, p: np.ndarray, t0: float, dur: float | None = None, look: bool = True
     ) -> float:
@@ -279,7 +285,7 @@ class Scheduler:
         start = self.human.hand[hand].last
         dist = float(np.linalg.norm(p - start))
         if dur is None:
-            dur = float(np.clip(self.dur(0.35 + 0.9 * dist), 0.35, 1.8))
+            dur = self.reach_dur(hand, p)
         d = (p - start) / max(dist, 1e-6)
         up = np.array([0.0, 0.0, 1.0]) + self.rng.normal(0, 0.3, 3)
         side = up - np.dot(up, d) * d
@@ -307,6 +313,10 @@ class Scheduler:
             self.segments.append(
                 {"label": name, "t0": round(t0, 3), "t1": round(t1, 3), "initiator": initiator}
             )
+
+    def notice(self, ts: float, ta: float) -> float:
+        """When the person notices a robot move on ``[ts, ta]``: once it is well under way."""
+        return ts + self.rng.uniform(0.3, 0.6) * (ta - ts)
 
     def rmove(self, name_or_idx: str | int, t0: float, speed: float = 1.0) -> float:
         """Robot move to a named or indexed task position; returns the arrival time."""
@@ -368,12 +378,13 @@ class Scheduler:
     def _robot_to_person(
         self, t_ready: float, hp: int, label: str, initiator: str, dest: str
     ) -> None:
-        """Robot-initiated handover at pose ``hp``; the person reaches a delay after it departs."""
-        delta = self.delay()
-        ts = max(t_ready, self.th - delta)
-        self.wait_until(ts + delta, "handover")  # nothing to do until the robot comes
-        ta = self.rmove(hp, ts)
-        t_react = ts + delta
+        """Robot-led handover at pose ``hp``; the person reaches once the robot is under way."""
+        speed = self.rng.uniform(0.9, 1.1)
+        lead = self.rng.uniform(0.3, 0.6) * self.robot.duration(hp, speed) + self.delay()
+        ts = max(t_ready, self.th - lead)
+        t_react = ts + lead  # a delay after the person sees the robot well under way
+        self.wait_until(t_react, "handover")  # nothing to do until the robot comes
+        ta = self.robot.move(hp, ts, speed)
         tip = self.plan.targets[hp]
         self.look(None, t_react - 0.15, robot=True)
         d_h = float(np.clip(ta - t_react + self.rng.uniform(-0.15, 0.25), 0.5, 1.8))
@@ -423,94 +434,114 @@ class Scheduler:
             self._robot_to_person(t_ready, hp, "handover_h2r", "robot", dest)
 
     def work(self, comp: Component) -> None:
-        """The person's dexterous steps on one component."""
+        """The person's dexterous steps on one component.
+
+        A pending robot pick (:meth:`pick` in parallel mode) interrupts the steps at its reaction
+        time wherever they are (mid-reach or mid-unscrewing): the person retracts, waits for the
+        robot to leave the case and then takes up the interrupted step again.
+        """
         t0 = self.th
         steady = self.rng.uniform() < 0.6
         non_goal = self.lay.mirror((0.70, -0.14, 0.21)) if steady else self.rest_point(self.non)
         self.reach(self.non, non_goal, t0, look=False)
         t = t0
         for pattern, p in comp.ops:
+            offset, pre = {
+                "screw": ((0.02, 0.0, 0.12), 0.15),  # hand on the screwdriver handle
+                "unplug": ((0.02, 0.0, 0.03), 0.15),
+                "latch": ((0.01, 0.0, 0.03), 0.1),
+                "lift": ((0.0, 0.0, 0.0), 0.2),
+            }[pattern]
+            hp = p + np.array(offset)
+            t = self._approach(hp, t + self.dur(pre), non_goal)
+            h = self.human.hand[self.dom]
+            if pattern == "lift":
+                t = h.move(t, self.dur(0.6), p + [0.03, 0.0, 0.06])
+                continue
             if pattern == "screw":
-                hp = p + np.array([0.02, 0.0, 0.12])  # hand on the screwdriver handle
-                t = self.reach(self.dom, hp, t + self.dur(0.15))
-                d = self.dur(2.2)
+                d, freq = self.dur(2.2), self.rng.uniform(1.5, 2.5)
                 amp = self.rng.uniform(0.004, 0.01)
-                self.human.hand[self.dom].oscillate(
-                    t,
-                    t + d,
-                    np.array([amp, 0, 0]),
-                    np.array([0, amp, 0.002]),
-                    self.rng.uniform(1.5, 2.5),
-                )
-                t = self.human.hand[self.dom].move(t + d - 0.3, 0.3, hp + [0, 0, 0.01])
+                u, v = np.array([amp, 0, 0]), np.array([0, amp, 0.002])
             elif pattern == "unplug":
-                hp = p + np.array([0.02, 0.0, 0.03])
-                t = self.reach(self.dom, hp, t + self.dur(0.15))
-                d = self.dur(1.3)
+                d, freq = self.dur(1.3), 1.3
                 amp = self.rng.uniform(0.008, 0.02)
-                self.human.hand[self.dom].oscillate(
-                    t, t + d, np.array([0, 0, amp]), np.array([0.3 * amp, 0, 0]), 1.3
-                )
-                t = self.human.hand[self.dom].move(t + d, self.dur(0.35), hp + [0.04, 0, 0.05])
-            elif pattern == "latch":
-                hp = p + np.array([0.01, 0.0, 0.03])
-                t = self.reach(self.dom, hp, t + self.dur(0.1))
-                d = self.dur(0.8)
-                self.human.hand[self.dom].oscillate(
-                    t, t + d, np.array([0, 0, -0.008]), np.array([0, 0, 0.0]), 2.0
-                )
+                u, v = np.array([0, 0, amp]), np.array([0.3 * amp, 0, 0])
+            else:  # latch
+                d, freq = self.dur(0.8), 2.0
+                u, v = np.array([0, 0, -0.008]), np.zeros(3)
+            if self._due(t + d):  # the robot comes while the hand is busy: stop, retract, resume
+                t_i = max(self.pending["t_react"], t)
+                h.oscillate(t, t_i, u, v, freq)
+                rest = max(t + d - t_i, 0.6)
+                t = self._approach(hp, self._pause(non_goal), non_goal)
+                d = rest
+            h.oscillate(t, t + d, u, v, freq)
+            if pattern == "screw":
+                t = h.move(t + d - 0.3, 0.3, hp + [0, 0, 0.01])
+            elif pattern == "unplug":
+                t = h.move(t + d, self.dur(0.35), hp + [0.04, 0, 0.05])
+            else:
                 t += d
-            elif pattern == "lift":
-                t = self.reach(self.dom, p, t + self.dur(0.2))
-                t = self.human.hand[self.dom].move(t, self.dur(0.6), p + [0.03, 0.0, 0.06])
         if any(pt == "screw" for pt, _ in comp.ops) and self.rng.uniform() < 0.5:
-            t = self.reach(self.non, self.lay.tray, t)  # drop the screws in the tray
+            t = self._approach(self.lay.tray, t, non_goal, self.non)  # screws in the tray
             t = self.reach(self.non, non_goal, t + 0.2, look=False)
         self.label(t0, t, "manipulate")
         self.th = t
+        if self.pending is not None:  # done before the robot came: hold still, then retract
+            self.th = self._pause(None)
 
-    def pick(self, comp: Component, assist: bool) -> None:
-        """The robot enters the shared space and removes a released part."""
-        # The person keeps working around the part (checking, loosening) until they react.
-        ts = max(self.tr, self.th + self.rng.uniform(0.2, 1.2))
-        delta = self.delay(0.25, 0.7)
-        t_react = ts + delta
-        near = comp.pos + np.array([0.06, 0.0, 0.09]) + self.rng.normal(0, 0.015, 3)
-        self.reach(self.dom, near, self.th)  # hand stays by the released part, then reacts
-        self.label(self.th, t_react, "manipulate")
-        t_hover = self.rmove(comp.hover, ts)
+    def _due(self, t: float) -> bool:
+        """Whether a pending robot pick makes the person react before ``t``."""
+        return self.pending is not None and self.pending["t_react"] < t
+
+    def _approach(
+        self, p: np.ndarray, t0: float, non_goal: np.ndarray, hand: str | None = None
+    ) -> float:
+        """Reach to a work point; a pending robot pick interrupts it (before or mid-reach)."""
+        hand = hand or self.dom
+        if self._due(t0):
+            t0 = self._pause(non_goal)
+        dur = self.reach_dur(hand, p)
+        if self._due(t0 + dur):  # the retraction blends into the reach
+            self.reach(hand, p, t0, dur)
+            t0 = self._pause(non_goal)
+            dur = self.reach_dur(hand, p)
+        return self.reach(hand, p, t0, dur)
+
+    def _pause(self, non_goal: np.ndarray | None) -> float:
+        """React to the pending robot pick: retract, lean away, maybe step back, come back.
+
+        Returns:
+            When the person is back in position (the hands are at rest, about to return).
+        """
+        pk, self.pending = self.pending, None
+        t_react, t_ret, t_back = pk["t_react"], pk["t_ret"], pk["t_back"]
         self.look(None, t_react, robot=True)
+        for k, h in enumerate((self.dom, self.non)):
+            away = self.rest_point(h) + [0.03, 0.0, 0.05] + pk["away"]
+            self.reach(h, away, t_react + 0.05 * k, t_ret, look=False)
+        self.human.lean.move(t_react, self.dur(0.7), -pk["lean"])
+        if pk["step"] > 0:
+            self.human.step_to(t_react + 0.1, self.center + [pk["step"], 0.0], self.dur(0.8))
+        self.human.lean.move(t_back, self.dur(0.6), 0.0)
+        if pk["step"] > 0:
+            self.human.step_to(t_back, self.center, self.dur(0.8))
+        self.label(t_react, t_back + 0.3, "avoid", "robot")
+        if non_goal is not None:
+            self.reach(self.non, non_goal, t_back + 0.1)
+        return t_back
+
+    def pick(self, comp: Component, assist: bool, parallel: bool = False) -> None:
+        """The robot enters the shared space and removes a released part.
+
+        With ``parallel`` (avoid only) the person goes on with the next component and the robot
+        comes when it decides to (independently of what the person does); the reaction is then
+        played out by :meth:`work`. Otherwise the person stays by the part until they react.
+        """
+        ts = max(self.tr, self.th + self.rng.uniform(*((0.3, 3.0) if parallel else (0.2, 1.6))))
+        t_hover = self.rmove(comp.hover, ts)
+        t_react = self.notice(ts, t_hover) + self.delay(0.2, 0.6)
         t_ret = self.dur(0.6)
-        stepped = False
-        if assist:
-            hold = (
-                self.lay.mirror((0.71, -0.16, 0.21))
-                if self.rng.uniform() < 0.6
-                else self.lay.mirror((0.56, -0.24, 0.21))
-            )
-            self.reach(self.non, hold, t_react, t_ret, look=False)
-            self.reach(
-                self.dom,
-                self.rest_point(self.dom) + [0.0, 0.0, 0.1],
-                t_react + 0.05,
-                t_ret,
-                look=False,
-            )
-        else:
-            for k, h in enumerate((self.dom, self.non)):
-                self.reach(
-                    h,
-                    self.rest_point(h) + [0.03, 0.0, 0.05],
-                    t_react + 0.05 * k,
-                    t_ret,
-                    look=False,
-                )
-            self.human.lean.move(t_react, self.dur(0.7), -self.rng.uniform(0.08, 0.22))
-            if self.rng.uniform() < 0.3:
-                stepped = True
-                self.human.step_to(
-                    t_react + 0.1, self.center + [self.rng.uniform(0.06, 0.1), 0.0], self.dur(0.8)
-                )
         t_clear = t_react + t_ret
         t_desc = max(t_hover, t_clear + 0.1)
         t = self.rmove(comp.grasp, t_desc, 0.4)
@@ -520,10 +551,36 @@ class Scheduler:
         self.t_drop = t_bin + 0.3
         self.tr = self.rmove("home", self.t_drop)
         t_back = t_exit + self.delay()
-        self.human.lean.move(t_back, self.dur(0.6), 0.0)
-        if stepped:
-            self.human.step_to(t_back, self.center, self.dur(0.8))
-        self.label(t_react, t_back + 0.3, "assist" if assist else "avoid", "robot")
+        if not assist:
+            self.pending = {
+                "t_react": t_react,
+                "t_ret": t_ret,
+                "t_back": t_back,
+                "lean": self.rng.uniform(0.08, 0.22),
+                "step": self.rng.uniform(0.06, 0.1) if self.rng.uniform() < 0.3 else 0.0,
+                "away": np.zeros(3),
+            }
+            if not parallel:
+                near = comp.pos + np.array([0.06, 0.0, 0.09]) + self.rng.normal(0, 0.015, 3)
+                self.reach(self.dom, near, self.th)  # hand stays by the released part
+                self.label(self.th, t_react, "manipulate")
+                self.th = self._pause(None)
+                self.look(self.ready, self.th)
+            return
+        # Assist: the person stays by the part, then holds the case while the robot pulls.
+        near = comp.pos + np.array([0.06, 0.0, 0.09]) + self.rng.normal(0, 0.015, 3)
+        self.reach(self.dom, near, self.th)
+        self.label(self.th, t_react, "manipulate")
+        self.look(None, t_react, robot=True)
+        hold = (
+            self.lay.mirror((0.71, -0.16, 0.21))
+            if self.rng.uniform() < 0.6
+            else self.lay.mirror((0.56, -0.24, 0.21))
+        )
+        self.reach(self.non, hold, t_react, t_ret, look=False)
+        rest = self.rest_point(self.dom) + [0.0, 0.0, 0.1]
+        self.reach(self.dom, rest, t_react + 0.05, t_ret, look=False)
+        self.label(t_react, t_back + 0.3, "assist", "robot")
         self.th = t_back
         self.look(self.ready, t_back)
 
@@ -541,32 +598,64 @@ class Scheduler:
         self.t_drop = 0.0
         self.idle(self.rng.uniform(1.0, 2.5))
         comps = self.plan.components
-        for comp in comps:
+        # Per component: return the tool, wait for a placement, shift the stance, pause.
+        draws = self.rng.uniform(size=(len(comps) + 1, 4))
+        draws[:, 1] = draws[:, 1] < self.sub.p_wait
+
+        def needs_tool(c: Component) -> bool:
+            return any(p == "screw" for p, _ in c.ops)
+
+        def preamble(k: int) -> bool:
+            """Whether component ``k`` starts with a tool exchange or a wait."""
+            c = comps[k]
+            return (
+                (needs_tool(c) and not self.has_tool)
+                or (not needs_tool(c) and self.has_tool and draws[k, 0] < 0.5)
+                or bool(draws[k, 1])
+            )
+
+        for k, comp in enumerate(comps):
             if self.th > t_end:
                 break
-            needs_tool = any(p == "screw" for p, _ in comp.ops)
-            if needs_tool and not self.has_tool:
+            if needs_tool(comp) and not self.has_tool:
+                self._flush()
                 self.r2h_tool()
-            elif not needs_tool and self.has_tool and self.rng.uniform() < 0.5:
+            elif not needs_tool(comp) and self.has_tool and draws[k, 0] < 0.5:
+                self._flush()
                 hp = self.plan.names[f"tool_{self.tool_k % 12}"]
                 self.tool_k += 1
                 self.h2r(hp, "rack")
                 self.has_tool = False
-            if self.rng.uniform() < self.sub.p_wait:
+            if draws[k, 1]:
+                self._flush()
                 self.wait_robot(self.t_drop, "placement")
             self.work(comp)
+            shift, pause = draws[k, 2] < 0.2, draws[k, 3] < 0.15
             if comp.removal == "h2r":
                 self.h2r(comp.handover, "bin")
             elif comp.removal.startswith("pick"):
-                self.pick(comp, comp.removal == "pick_assist")
+                # The person goes on with the next part while the robot picks this one.
+                parallel = (
+                    comp.removal == "pick_avoid"
+                    and k + 1 < len(comps)
+                    and not (shift or pause or preamble(k + 1))
+                    and self.rng.uniform() < 0.85
+                )
+                self.pick(comp, comp.removal == "pick_assist", parallel)
             else:
                 self.aside(comp)
             self.human.meta.setdefault("done", []).append(comp.name)
-            if self.rng.uniform() < 0.2:
+            if shift:
                 self.shift_stance()
-            if self.rng.uniform() < 0.15:
+            if pause:
                 self.idle(self.rng.uniform(0.5, 2.0))
+        self._flush()
         self.idle(1.0)
+
+    def _flush(self) -> None:
+        """Play out a pending robot pick before a step that is not work on a component."""
+        if self.pending is not None:
+            self.th = max(self.th, self._pause(None))
 
     def events(self, n_frames: int, fps: float) -> np.ndarray:
         """(T,) int64 labels painted in priority order over ``idle``."""

@@ -51,7 +51,8 @@ def validate_trials(
         ``wrist_acc_p99`` (m/s^2), ``penetration_share`` (frames outside handover labels with any
         joint within ``margin`` of a robot segment, over all such frames),
         ``penetration_share_handover`` (the same inside handover frames), ``handover_dist_mean``
-        and ``handover_dist_max`` (m, per handover segment the closest hand-to-tool-tip distance),
+        and ``handover_dist_max`` (m, per handover segment the closest hand-to-tool-tip distance;
+        segments cut off by the end of the recording are left out),
         ``n_handovers``, and ``robot_speed_ratio_max`` (peak joint speed over a 3.14 rad/s limit).
     """
     bone_std, wrist_v, all_v, wrist_a = [], [], [], []
@@ -88,7 +89,8 @@ def validate_trials(
         hands = [names.index(n) for n in names if n.endswith("hand")]
         tip = tr.robot[:, -1]
         for seg in tr.meta.get("segments", []):
-            if seg["label"] in HANDOVER_LABELS and seg["end"] > seg["start"]:
+            complete = seg.get("t1", 0.0) * tr.fps <= tr.n_frames  # not cut off by the end
+            if seg["label"] in HANDOVER_LABELS and seg["end"] > seg["start"] and complete:
                 sl = slice(seg["start"], seg["end"])
                 d = np.linalg.norm(tr.human[sl][:, hands] - tip[sl][:, None], axis=-1)
                 hand_dists.append(float(d.min()))

@@ -30,10 +30,19 @@ class Predictor(nn.Module):
         t_pred: T_p, predicted frames.
         n_joints: J, human joints (D = 3J features per frame, joint-major).
         n_coeffs: L, DCT coefficients kept over the T-frame window.
+        data_scale: the model works on ``(x - last observed pose) / data_scale``; 0.1 m puts
+            the motion of hrc_sim at about unit scale (see :meth:`offset`).
     """
 
-    def __init__(self, t_obs: int, t_pred: int, n_joints: int, n_coeffs: int = 20) -> None:
+    def __init__(
+        self, t_obs: int, t_pred: int, n_joints: int, n_coeffs: int = 20, data_scale: float = 1.0
+    ) -> None:
         super().__init__()
+        if not data_scale > 0:
+            raise ValueError(f"data_scale must be > 0, got {data_scale}")
+        # Centred coefficients are divided by this before the network sees them (and samples
+        # multiplied back), so the diffusion works at roughly unit scale.
+        self.data_scale = float(data_scale)
         if t_obs < 1 or t_pred < 1:
             raise ValueError(f"t_obs ({t_obs}) and t_pred ({t_pred}) must be >= 1")
         self.t_obs = t_obs
@@ -87,14 +96,18 @@ class Predictor(nn.Module):
         return ones[:, None] * offset[..., None, :]
 
     def center_window(self, x_full: Tensor) -> tuple[Tensor, Tensor]:
-        """(B, T, D) window -> ``(window - offset (B, T, D), centred condition (B, L, D))``."""
+        """(B, T, D) window -> centred, scaled ``(window (B, T, D), condition (B, L, D))``.
+
+        Both are ``(x - offset) / data_scale``: the model's working coordinates.
+        """
         if x_full.shape[-2:] != (self.n_frames, self.dim):
             raise ValueError(
                 f"expected (B, {self.n_frames}, {self.dim}) windows, got {tuple(x_full.shape)}"
             )
         cond = self.condition(x_full[:, : self.t_obs])  # (B, L, D)
         off = self.offset(cond)  # (B, D)
-        return x_full - off[:, None], cond - self.shift(off)
+        s = self.data_scale
+        return (x_full - off[:, None]) / s, (cond - self.shift(off)) / s
 
     @torch.no_grad()
     def sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
@@ -115,7 +128,8 @@ class Predictor(nn.Module):
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
         shift = self.shift(self.offset(cond))  # (B, L, D)
-        return self._sample(cond - shift, n, generator) + shift[:, None]
+        s = self.data_scale
+        return self._sample((cond - shift) / s, n, generator) * s + shift[:, None]
 
     def _sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
         """Sample in centred coordinates: (B, L, D) centred condition -> (B, N, L, D)."""
@@ -181,8 +195,9 @@ class DiffusionPredictor(Predictor):
         noise_steps: int = 1000,
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
+        data_scale: float = 1.0,
     ) -> None:
-        super().__init__(t_obs, t_pred, n_joints, n_coeffs)
+        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
         self.net = net
         self.diffusion = GaussianDiffusion(noise_steps, ddim_steps)
         self.ddim_steps = ddim_steps

@@ -198,6 +198,7 @@ class DLow(Predictor):
         t_pred: int,
         n_joints: int,
         n_coeffs: int = 20,
+        data_scale: float = 1.0,
         nk: int = 50,
         nz: int = 128,
         rnn_dim: int = 128,
@@ -212,7 +213,7 @@ class DLow(Predictor):
         lambda_recon: float = 2.0,
         stage: str = "vae",
     ) -> None:
-        super().__init__(t_obs, t_pred, n_joints, n_coeffs)
+        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
         self.vae = MotionVAE(self.dim, t_pred, nz, rnn_dim, enc_hidden, dec_hidden)
         self.mapping = DLowMapping(self.dim, nz, nk, rnn_dim, map_hidden)
         self.nk, self.nz = nk, nz

@@ -155,6 +155,7 @@ class SwiftDiff(Predictor):
         t_pred: int,
         n_joints: int,
         n_coeffs: int = 20,
+        data_scale: float = 1.0,
         latent: int = 896,
         depth: int = 16,
         dropout: float = 0.2,
@@ -163,7 +164,7 @@ class SwiftDiff(Predictor):
         ddim_steps: int = 50,
         loss_mode: str = "x0",
     ) -> None:
-        super().__init__(t_obs, t_pred, n_joints, n_coeffs)
+        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
         if loss_mode not in {"x0", "eps"}:
             raise ValueError(f"loss_mode must be 'x0' or 'eps', got {loss_mode!r}")
         self.net = MotionMLP(3 * n_joints, n_coeffs, latent, depth, dropout, se_reduction)

@@ -128,13 +128,16 @@ class TransFusion(DiffusionPredictor):
         noise_steps: int = 1000,
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
+        data_scale: float = 1.0,
         one_step: bool = False,
         one_step_ddim_steps: int = 50,
     ) -> None:
         net = TransFusionNet(
             3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout, se_reduction
         )
-        super().__init__(net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond)
+        super().__init__(
+            net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond, data_scale
+        )
         self.one_step = one_step
         self.t_star = self.diffusion.last_timestep(one_step_ddim_steps)
 
