@@ -17,6 +17,6 @@ net:
 train:
   mode: data
   max_epochs: ${size.humanmac.max_epochs}
-  lr: 3.0e-4
+  lr: ${size.humanmac.lr}
   warmup_frac: 0.01
   ema_decay: 0.995

@@ -21,7 +21,7 @@ train:
   # distill (the SwiftDiff way) or data (train the student directly, for comparison).
   mode: distill
   max_epochs: ${size.swiftdiff.max_epochs}
-  lr: 3.0e-4
+  lr: ${size.swiftdiff.lr}
   warmup_frac: 0.01
   ema_decay: 0.995
   one_step:
