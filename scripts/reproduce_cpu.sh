@@ -16,7 +16,7 @@ $PY train.py -m experiment=cpu refiner=flow,det,gcn robot_cond=true,false \
 $PY train.py experiment=cpu refiner=none hydra.run.dir=$OUT/refiners/none
 # Table III: the trained PrediFlow model evaluated with agg=all (no retraining), and more Euler
 # steps (an option the paper does not have).
-CKPT=$(ls $OUT/refiners/*refiner=flow,robot_cond=true/checkpoints/prediflow.pt | head -1)
+CKPT=$(ls $OUT/refiners/*refiner=flow,robot_cond=[Tt]rue/checkpoints/prediflow.pt | head -1)
 $PY evaluate.py ckpt=$CKPT agg=all hydra.run.dir=$OUT/refiners/flow_agg_all
 $PY evaluate.py ckpt=$CKPT n_steps=8 agg=all hydra.run.dir=$OUT/refiners/flow_steps8_agg_all
 
