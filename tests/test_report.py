@@ -252,11 +252,11 @@ def test_events_and_horizon_tables(sweep: Path) -> None:
     items = {i.key: i for i in build_tables(group_runs(load_runs(sweep)))}
     ev = items["events"]
     assert [c.header for c in ev.columns] == [
-        "handover ADE-M / FDE-M (m)",
-        "idle ADE-M / FDE-M (m)",
+        "handover ADE-M / ADE-W / FDE-M (m)",
+        "idle ADE-M / ADE-W / FDE-M (m)",
     ]
     assert [r.label for r in ev.rows] == ["SwiftDiff + PrediFlow"]
-    assert [v.mean if v else None for v in ev.rows[0].cells[1].values] == [0.1, None]
+    assert [v.mean if v else None for v in ev.rows[0].cells[1].values] == [0.1, None, None]
     hz = items["horizon"]
     assert [c.header for c in hz.columns] == [
         "ADE@1s B/M/W (m)",
@@ -271,7 +271,7 @@ def test_missing_tables_are_omitted(tmp_path: Path) -> None:
     write_run(tmp_path, "p", {**CFG, "refiner": "none"}, bmw(((0.2, 0.3, 0.4),) * 4))
     items = build_tables(group_runs(load_runs(tmp_path)))
     omitted = {i.key for i in items if isinstance(i, Omitted)}
-    assert omitted == {"improvement", "aggregation", "events", "horizon"}
+    assert omitted == {"improvement", "aggregation", "events", "extras", "horizon"}
     md = to_markdown(items)
     assert (
         "Table I: percentage of improvement with the refiner: omitted (no run with refiner=flow"
@@ -290,7 +290,7 @@ def test_missing_tables_are_omitted(tmp_path: Path) -> None:
 def test_renderers(sweep: Path) -> None:
     items = build_tables(group_runs(load_runs(sweep)))
     tex = to_latex(items)
-    assert tex.count(r"\begin{table*}") == 5 and r"\toprule" in tex and r"\bottomrule" in tex
+    assert tex.count(r"\begin{table*}") == 6 and r"\toprule" in tex and r"\bottomrule" in tex
     assert "Model & ADE-B/M/W (m) & FDE-B/M/W (m)" in tex
     assert r"\textbf{2.454\%} / \textbf{10.887\%} / \textbf{26.087\%}" in tex
     assert "0.163 / 0.248 / 0.506" in tex

@@ -43,7 +43,7 @@ AGG_LABELS = {
 }
 # A horizon key: "<metric>_<seconds>s_<part>", e.g. "fde_0.5s_best".
 HORIZON_RE = re.compile(r"^(?P<metric>.+?)_(?P<h>\d+(\.\d+)?)s_(?P<part>best|median|worst)$")
-EVENT_METRICS = ("ade_median", "fde_median")
+EVENT_METRICS = ("ade_median", "ade_worst", "fde_median")
 
 Getter = Callable[[str], "Stat | None"]
 
@@ -422,7 +422,7 @@ def table_events(groups: Sequence[RunGroup], split: str = "test") -> Item:
     Returns:
         The table, or :class:`Omitted` if no run reports ``<split>/group/...`` keys.
     """
-    title = "Per-event-type median error (ADE-M / FDE-M)"
+    title = "Per-event-type error (ADE-M / ADE-W / FDE-M)"
     prefix = f"{split}/group/"
     events: dict[str, None] = {}
     for g in groups:
@@ -432,7 +432,7 @@ def table_events(groups: Sequence[RunGroup], split: str = "test") -> Item:
     if not events:
         return Omitted("events", title, f"no run reports {prefix}<event>/<metric> keys")
     names = sorted(events)
-    cols = [Column(f"{e} ADE-M / FDE-M (m)", EVENT_METRICS) for e in names]
+    cols = [Column(f"{e} ADE-M / ADE-W / FDE-M (m)", EVENT_METRICS) for e in names]
     table = Table("events", title, cols)
     for g in groups:
         if not g.has_prefix(prefix):
@@ -443,6 +443,32 @@ def table_events(groups: Sequence[RunGroup], split: str = "test") -> Item:
             )
         )
     table.bold_best()
+    return table
+
+
+EXTRA_METRICS = (
+    ("apd", "APD (m)", False),
+    ("penetration_rate", "Penetration rate", True),
+    ("residual_spread", "Residual spread", False),
+)
+
+
+def table_extras(groups: Sequence[RunGroup], split: str = "test") -> Item:
+    """Diversity (APD), human-robot penetration rate and the refiner's residual spread."""
+    title = "Diversity, penetration and residual spread"
+    present = [m for m in EXTRA_METRICS if any(g.get(f"{split}/{m[0]}") for g in groups)]
+    if not present:
+        return Omitted("extras", title, f"no run reports {split}/apd")
+    table = Table("extras", title, [Column(h, bold_min=b) for _, h, b in present])
+    for g in groups:
+        if g.get(f"{split}/apd") is None:
+            continue
+        table.rows.append(_group_row(g, [Cell((g.get(f"{split}/{k}"),)) for k, _, _ in present]))
+    table.bold_best()
+    table.note = (
+        "Penetration: share of predicted frames with a joint within eval.penetration_radius of a "
+        "robot link. Residual spread: std over the M residuals relative to their mean's norm."
+    )
     return table
 
 
@@ -516,6 +542,7 @@ def build_tables(
         table_comparison(groups, split),
         table_aggregation(groups, split),
         table_events(groups, split),
+        table_extras(groups, split),
         table_horizon(groups, split),
     ]
 
