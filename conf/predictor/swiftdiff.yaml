@@ -17,9 +17,15 @@ net:
   noise_steps: 1000
   ddim_steps: 50
   loss_mode: x0
+  # eps = x_T - f(x_T, c): an untrained student predicts x0 ~ 0, not 35.7 x the noise
+  # (prediflow's choice; the public SwiftDiff MLP outputs eps directly).
+  eps_skip: true
 train:
   # distill (the SwiftDiff way) or data (train the student directly, for comparison).
   mode: distill
+  # Two stages (multi-step teacher -> one-step teacher -> student) as SwiftDiff, or one
+  # (the student matches the multi-step teacher's DDIM sample from the same noise).
+  two_stage: ${size.swiftdiff.two_stage}
   max_epochs: ${size.swiftdiff.max_epochs}
   lr: ${size.swiftdiff.lr}
   warmup_frac: 0.01

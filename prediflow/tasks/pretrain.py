@@ -137,6 +137,22 @@ def train_predictor(
     if "teacher" not in pcfg:
         raise ValueError("predictor.train.mode=distill needs a predictor.teacher config")
     teacher = obtain_predictor_from(pcfg["teacher"], cfg, dm)
+    student = build_predictor_net(pcfg, dims)
+    if not tcfg.get("two_stage", True):
+        # One stage: the student's one-step x0 matches the teacher's DDIM sample directly.
+        trainee = Distiller(student, FrozenPredictor(teacher), stage="one_step_teacher")
+        trained = fit_stage(
+            cfg,
+            dm,
+            trainee,
+            tcfg,
+            out_dir / "student",
+            ema_target=student,
+            loggers=loggers,
+            callbacks=callbacks,
+        )
+        student.load_state_dict(trained.state_dict())
+        return student
     # Stage 1: a one-step model of the teacher's architecture, initialised from the teacher.
     one_step = _cached_stage(
         {"teacher": pcfg["teacher"], "stage": "one_step_teacher", "train": tcfg.get("one_step")},
@@ -153,7 +169,6 @@ def train_predictor(
         ),
         pcfg["teacher"],
     )
-    student = build_predictor_net(pcfg, dims)
     trainee = Distiller(student, FrozenPredictor(one_step), stage="student")
     trained = fit_stage(
         cfg,

@@ -78,6 +78,7 @@ class MotionMLP(nn.Module):
         depth: number of mixer blocks.
         dropout: dropout probability.
         se_reduction: token-SE reduction ratio.
+        eps_skip: predict ``eps = x_T - f(x_T, c)`` (default False: the anchor's ``eps = f``).
     """
 
     def __init__(
@@ -88,8 +89,10 @@ class MotionMLP(nn.Module):
         depth: int = 16,
         dropout: float = 0.2,
         se_reduction: int = 4,
+        eps_skip: bool = False,
     ) -> None:
         super().__init__()
+        self.eps_skip = eps_skip
         self.dim = dim
         self.n_coeffs = n_coeffs
         self.latent = latent
@@ -134,7 +137,10 @@ class MotionMLP(nn.Module):
         x = torch.cat([c[:, None], self.joint_embed(x_t)], dim=1)  # (B, L+1, H)
         for block in self.blocks:
             x = block(x)
-        return self.out(x[:, 1:])  # (B, L, D)
+        out = self.out(x[:, 1:])  # (B, L, D)
+        # eps = x_T - f: an untrained net then gives x0 ~ 0 instead of x0 = x_T / sqrt(ah*)
+        # (35.7 x the noise at t* = 981), so the student learns at the scale of the data.
+        return x_t - out if self.eps_skip else out
 
 
 class SwiftDiff(Predictor):
@@ -147,6 +153,7 @@ class SwiftDiff(Predictor):
         ddim_steps: DDIM schedule whose last timestep is t* (50 -> 981, AMASS setting).
         loss_mode: ``"x0"`` or ``"eps"``, the direct data loss of ``loss`` (see
             ``distill.direct_loss``).
+        eps_skip: see :class:`MotionMLP`; the one-step formula at inference is unchanged.
     """
 
     def __init__(
@@ -163,11 +170,14 @@ class SwiftDiff(Predictor):
         noise_steps: int = 1000,
         ddim_steps: int = 50,
         loss_mode: str = "x0",
+        eps_skip: bool = False,
     ) -> None:
         super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
         if loss_mode not in {"x0", "eps"}:
             raise ValueError(f"loss_mode must be 'x0' or 'eps', got {loss_mode!r}")
-        self.net = MotionMLP(3 * n_joints, n_coeffs, latent, depth, dropout, se_reduction)
+        self.net = MotionMLP(
+            3 * n_joints, n_coeffs, latent, depth, dropout, se_reduction, eps_skip
+        )
         self.diffusion = GaussianDiffusion(noise_steps, ddim_steps)
         self.t_star = self.diffusion.last_timestep(ddim_steps)
         self.loss_mode = loss_mode
