@@ -234,3 +234,21 @@ def test_robot_condition_reaches_the_network_through_adaln():
     without, _ = train(make("det", None), 300, from_robot=True)
     assert sum(with_robot[-10:]) / 10 < 0.4 * with_robot[0]
     assert sum(without[-10:]) / 10 > 0.8
+
+
+def test_data_parameterised_flow_one_step_returns_its_x1_prediction() -> None:
+    from prediflow.models.refiners import FlowRefiner
+
+    torch.manual_seed(0)
+    ref = FlowRefiner(
+        4, 6, None, latent=16, depth=1, n_heads=2, ff_dim=16, dropout=0.0, param="data"
+    ).eval()
+    ref.set_alpha(2.0)
+    y_t = torch.randn(3, 4, 6)
+    t0 = torch.zeros(3)
+    y_init, cond_h = torch.randn(3, 4, 6), torch.randn(3, 4, 6)
+    x1_hat = ref.net(y_t, y_init, cond_h, None, t0)
+    # one Euler step from t = 0: Y_0 + u(Y_0, 0) = x1_hat exactly
+    assert torch.allclose(y_t + ref.velocity(y_t, t0, y_init, cond_h, None), x1_hat, atol=1e-6)
+    with pytest.raises(ValueError, match="param"):
+        FlowRefiner(4, 6, None, latent=16, depth=1, param="score")

@@ -13,3 +13,5 @@ net:
   n_steps: 1
   solver: euler
   t_scale: 1000.0
+  # velocity (the paper: the net outputs u) or data (the net outputs x_1, u = (x_1 - Y_t)/(1 - t)).
+  param: velocity

@@ -48,6 +48,8 @@ class FlowRefiner(Refiner):
         n_steps: ODE steps at inference, in [1, 1000] (paper 1).
         solver: ``"euler"`` or ``"midpoint"``.
         t_scale: time multiplier of the sinusoidal embedding (``t in [0, 1]``).
+        param: ``"velocity"`` (the paper: the network is u) or ``"data"`` (it predicts x_1;
+            see :meth:`velocity`). Inference and ``n_steps`` work the same for both.
     """
 
     def __init__(
@@ -64,8 +66,12 @@ class FlowRefiner(Refiner):
         n_steps: int = 1,
         solver: str = "euler",
         t_scale: float = 1000.0,
+        param: str = "velocity",
     ) -> None:
         super().__init__(n_coeffs, dim, robot_dim)
+        if param not in ("velocity", "data"):
+            raise ValueError(f"param must be 'velocity' or 'data', got {param!r}")
+        self.param = param
         if not isinstance(n_steps, int) or not 1 <= n_steps <= 1000:
             raise ValueError(f"n_steps must be an int in [1, 1000], got {n_steps!r}")
         if solver not in METHODS:
@@ -88,14 +94,24 @@ class FlowRefiner(Refiner):
     def velocity(
         self, y_t: Tensor, t: Tensor, y_init: Tensor, cond_h: Tensor, cond_r: Tensor | None
     ) -> Tensor:
-        """Evaluate ``u_theta(Y_t, C_init, C_h, C_r, t)``: (B, L, D) from (B, L, D) and t (B,)."""
-        return self.net(y_t, y_init, cond_h, cond_r, t)
+        """Evaluate ``u_theta(Y_t, C_init, C_h, C_r, t)``: (B, L, D) from (B, L, D) and t (B,).
+
+        With ``param="data"`` the network predicts the data point x̂_1 and the velocity is
+        ``(x̂_1 - Y_t) / (1 - t)`` (clamped near t = 1): the same family of flows, but one Euler
+        step from t = 0 returns x̂_1 itself, which a regression learns in far fewer steps.
+        """
+        out = self.net(y_t, y_init, cond_h, cond_r, t)
+        if self.param == "velocity":
+            return out
+        return (out - y_t) / (1.0 - t).clamp_min(0.05)[:, None, None]
 
     def _loss(self, y, y_init, cond_h, cond_r, alpha):
         x1 = alpha * (y - y_init)  # (B, L, D) scaled residual, the "data"
         x0 = torch.randn_like(x1)  # (B, L, D) source noise
         t = torch.rand(x1.shape[0], dtype=x1.dtype, device=x1.device)  # (B,)
         path = sample_path(x1, x0, t)
+        if self.param == "data":  # the velocity loss weighted by (1 - t)^2: an x_1 regression
+            return flow_matching_loss(self.net(path.x_t, y_init, cond_h, cond_r, t), x1)
         return flow_matching_loss(
             self.velocity(path.x_t, t, y_init, cond_h, cond_r), path.target_velocity
         )
