@@ -183,5 +183,6 @@ def run_summary(cfg: DictConfig) -> dict[str, Any]:
         "n": int(cfg.eval.n),
         "m": int(cfg.eval.m),
         "n_steps": int(rnet.get("n_steps", 1)) if rnet else None,
+        "param": str(rnet.get("param", "velocity")) if rnet and "n_steps" in rnet else None,
         "device": "cuda" if torch.cuda.is_available() else "cpu",
     }
