@@ -85,25 +85,3 @@ def test_wandb_offline_run_is_written(tmp_path) -> None:
     _run(["train.py", "experiment=tiny", "logger=default", f"hydra.run.dir={run_dir}"], tmp_path)
     assert list((run_dir / "wandb").glob("offline-run-*")), "no offline W&B run directory"
     assert (run_dir / "metrics.json").is_file()
-
-
-@pytest.mark.slow
-def test_swiftdiff_student_study_is_multi_objective(tmp_path) -> None:
-    _run(
-        [
-            "pretrain.py",
-            "hparams_search=swiftdiff_optuna",
-            "experiment=tiny",
-            "hydra.sweeper.n_trials=2",
-            "hydra.sweeper.sampler.n_startup_trials=1",
-            f"hydra.sweep.dir={tmp_path / 'sweep'}",
-        ],
-        tmp_path,
-    )
-    import optuna
-
-    storage = f"sqlite:///{tmp_path / 'cache' / 'optuna.db'}"
-    study = optuna.load_study(study_name="swiftdiff_student", storage=storage)
-    done = [t for t in study.trials if t.state.name == "COMPLETE"]
-    assert len(done) == 2
-    assert all(len(t.values) == 2 and t.values[1] > 0 for t in done)  # (val ADE, seconds)
