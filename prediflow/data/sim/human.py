@@ -148,6 +148,36 @@ class HumanScript:
         return t0 + dur
 
 
+def proxemics(
+    robot_tip: np.ndarray, feet_mid: np.ndarray, delay: float, fps: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """How strongly the person reacts to the robot's tool tip, one reaction delay later.
+
+    Args:
+        robot_tip: (T, 3) tool-tip positions.
+        feet_mid: (T, 2) the person's stance centre.
+        delay: the person's reaction delay in seconds.
+        fps: frame rate.
+
+    Returns:
+        ``(prox, orient)``, (T,) each in [0, 1]: ``prox`` rises from 0 at 1.0 m between the tip
+        and the chest to 1 at 0.5 m; ``orient`` (gaze drawn to the robot) is the tip's speed
+        over 0.4 m/s while it is within 1.2 m.
+    """
+    T = len(robot_tip)
+    chest_ref = np.concatenate([feet_mid, np.full((T, 1), 0.45)], -1)
+    dist = np.linalg.norm(robot_tip - chest_ref, axis=-1)
+    speed = np.linalg.norm(np.gradient(robot_tip, axis=0), axis=-1) * fps
+    prox = np.clip((1.0 - dist) / 0.5, 0.0, 1.0)
+    orient = np.clip(speed / 0.4, 0.0, 1.0) * np.clip((1.2 - dist) / 0.3, 0.0, 1.0)
+    lag = int(round(delay * fps))
+    out = []
+    for x in (prox, orient):
+        x = np.concatenate([np.full(lag, x[0]), x[: T - lag]])
+        out.append(gaussian_filter1d(x, 0.1 * fps))
+    return out[0], out[1]
+
+
 def synthesize_pose(
     subject: Subject,
     script: HumanScript,
@@ -181,6 +211,13 @@ def synthesize_pose(
     w_gaze = np.clip(script.gaze_robot.render(T, fps), 0.0, 1.0)  # (T, 1)
     feet_mid = (foot["l"][:, :2] + foot["r"][:, :2]) / 2  # (T, 2)
 
+    # Proxemic reflex: as the robot's tool tip comes close to the chest, the trunk leans away
+    # and the weight shifts back over the heels, one reaction delay later (the person follows
+    # what they saw the robot do); a moving robot nearby also draws the gaze.
+    prox, orient = proxemics(robot_tip, feet_mid, subject.delay, fps)
+    w_gaze = np.maximum(w_gaze, orient[:, None])
+    shift = 0.15 * subject.avoid_gain * prox  # (T,) metres back, up to 4.5 cm
+
     # Torso turn towards far targets (weighted by how far forward each hand reaches).
     fwd0 = np.stack([np.cos(yaw0), np.sin(yaw0)], -1)  # (T, 2)
     lat0 = np.stack([-np.sin(yaw0), np.cos(yaw0)], -1)
@@ -197,7 +234,8 @@ def synthesize_pose(
 
     def trunk(lean: np.ndarray) -> dict[str, np.ndarray]:
         fwd = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(T)], -1)
-        pelvis_xy = feet_mid + fwd[:, :2] * (0.02 - 0.14 * np.sin(np.maximum(lean, 0.0)))[:, None]
+        back = 0.02 - 0.14 * np.sin(np.maximum(lean, 0.0)) - shift
+        pelvis_xy = feet_mid + fwd[:, :2] * back[:, None]
         R_p = _rz(yaw)
         z_hip = []
         leg = 0.99 * (b["thigh"] + b["shank"])
@@ -227,14 +265,6 @@ def synthesize_pose(
             out[f"{s}_clavicle"] = clav
             out[f"{s}_shoulder"] = clav + _rot(R_c, [0.0, sgn * b["shoulder_w"], 0.0])
         return out
-
-    # Proxemic reflex: the trunk leans away from the robot's tool tip as it comes close to the
-    # chest, one reaction delay later (the person follows what they saw the robot do).
-    chest_ref = np.concatenate([feet_mid, np.full((T, 1), 0.45)], -1)
-    prox = np.clip((0.85 - np.linalg.norm(robot_tip - chest_ref, axis=-1)) / 0.4, 0.0, 1.0)
-    lag = int(round(subject.delay * fps))
-    prox = np.concatenate([np.full(lag, prox[0]), prox[: T - lag]])
-    prox = gaussian_filter1d(prox, 0.1 * fps)
 
     # Lean: the smallest lean on a grid that brings both hand targets within comfortable reach.
     base = np.maximum(0.06 + subject.lean_pref + lean_extra - subject.avoid_gain * prox, -0.25)

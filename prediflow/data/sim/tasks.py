@@ -328,10 +328,14 @@ class Scheduler:
         return np.array([0.025, 0.0, -0.01]) + self.rng.normal(0, 0.004, 3)
 
     def wait_robot(self, t_release: float, reason: str) -> None:
-        """The person waits until the robot releases them at ``t_release`` (+ a reaction delay)."""
-        self.wait_until(t_release + self.delay(), reason)
+        """The person waits until the robot releases them at ``t_release`` (+ a reaction delay).
 
-    def wait_until(self, t_go: float, reason: str) -> None:
+        ``t_release`` is when the robot starts its retreat from the bin; the person re-engages
+        (:meth:`resume`) once they see it go, so the robot's motion times the person's restart.
+        """
+        self.wait_until(t_release + self.delay(), reason, resume=True)
+
+    def wait_until(self, t_go: float, reason: str, resume: bool = False) -> None:
         """The person waits (hands at rest, watching the robot) until ``t_go``."""
         if t_go <= self.th + 0.2:
             return
@@ -341,7 +345,18 @@ class Scheduler:
         self.look(None, t0 + 0.2, robot=True)
         self.label(t0, t_go, "wait", "robot")
         self.human.meta.setdefault("waits", []).append(reason)
-        self.th = t_go
+        self.th = self.resume(t_go) if resume else t_go
+
+    def resume(self, t_go: float) -> float:
+        """Re-engage after a wait: both hands come up to the case, the gaze returns to it.
+
+        Returns:
+            When the next step may start (the hands are most of the way up; moves blend).
+        """
+        d = self.dur(0.55)
+        self.reach(self.dom, self.ready, t_go, d)
+        self.reach(self.non, self.lay.mirror((0.76, -0.14, 0.2)), t_go + 0.05, d, look=False)
+        return t_go + 0.7 * d
 
     # ------------------------------------------------------------------------------- steps
     def idle(self, dur: float) -> None:
@@ -389,12 +404,25 @@ class Scheduler:
         self.look(None, t_react - 0.15, robot=True)
         d_h = float(np.clip(ta - t_react + self.rng.uniform(-0.15, 0.25), 0.5, 1.8))
         t_hand = self.reach(self.dom, tip + self.grasp_offset(), t_react, d_h, look=False)
-        t_meet = max(ta, t_hand)
+        self._exchange(max(ta, t_hand), label, initiator, t_react, dest)
+
+    def _exchange(self, t_meet: float, label: str, initiator: str, t0: float, dest: str) -> None:
+        """Hand and gripper meet at ``t_meet``: grasp, release and part ways.
+
+        Receiving the tool (r2h), the person pulls it out of the opened gripper and the robot
+        leaves after them. Giving a part (h2r), the robot closes the gripper and pulls away, and
+        the person lets go and withdraws a reaction (0.2-0.5 s) after feeling the pull.
+        """
         t_rel = t_meet + self.dur(0.45)
-        self.label(t_react, t_rel + 0.45, label, initiator)
-        self._robot_leave(t_rel + self.rng.uniform(0.05, 0.2), dest)
-        self.th = t_rel + self.rng.uniform(0.0, 0.15)
-        self.th = self.reach(self.dom, self.ready, self.th)
+        if label == "handover_h2r":
+            t_pull = t_rel + self.rng.uniform(0.05, 0.2)
+            self._robot_leave(t_pull, dest)
+            t_back = t_pull + self.delay(0.2, 0.5)
+        else:
+            self._robot_leave(t_rel + self.rng.uniform(0.05, 0.2), dest)
+            t_back = t_rel + self.rng.uniform(0.0, 0.15)
+        self.label(t0, max(t_rel + 0.45, t_back + 0.2), label, initiator)
+        self.th = self.reach(self.dom, self.ready, t_back)
 
     def _robot_leave(self, t0: float, dest: str) -> None:
         """After a handover: to the bin (part) or the rack (tool), then home."""
@@ -417,18 +445,19 @@ class Scheduler:
         hold = self.ready + self.lay.mirror((0.02, 0.04, 0.0))
         self.th = self.reach(self.dom, hold, self.th)
         if self.rng.uniform() < self.sub.p_offer:  # human-initiated: offer, the robot reacts
+            # The person holds the part out towards the robot's side; the robot picks a pose
+            # near it and the person's hand meets the gripper there once they see where it goes.
             tip = self.plan.targets[hp]
             t0 = self.th + self.dur(0.2)
-            t_hand = self.reach(self.dom, tip + self.grasp_offset(), t0)
-            self.look(None, t_hand + 0.1, robot=True)
+            offer = self.lay.mirror((0.70, 0.24, 0.25)) + self.rng.normal(0, 0.015, 3)
+            t_off = self.reach(self.dom, offer, t0)
+            self.look(None, t0 + 0.3, robot=True)
             ts = max(self.tr, t0 + self.delay(0.3, 0.6))
             ta = self.rmove(hp, ts)
-            t_meet = max(ta, t_hand)
-            t_rel = t_meet + self.dur(0.45)
-            self.label(t0, t_rel + 0.45, "handover_h2r", "human")
-            self._robot_leave(t_rel + self.rng.uniform(0.05, 0.2), dest)
-            self.th = t_rel + self.rng.uniform(0.0, 0.15)
-            self.th = self.reach(self.dom, self.ready, self.th)
+            t_react = max(self.notice(ts, ta) + self.delay(), t_off - 0.1)
+            d_h = float(np.clip(ta - t_react + self.rng.uniform(-0.1, 0.2), 0.4, 1.4))
+            t_hand = self.reach(self.dom, tip + self.grasp_offset(), t_react, d_h, look=False)
+            self._exchange(max(ta, t_hand), "handover_h2r", "human", t0, dest)
         else:  # robot-initiated: it comes once it sees the part is free
             t_ready = max(self.tr, self.th + self.rng.uniform(0.2, 1.0))
             self._robot_to_person(t_ready, hp, "handover_h2r", "robot", dest)
@@ -552,14 +581,8 @@ class Scheduler:
         self.tr = self.rmove("home", self.t_drop)
         t_back = t_exit + self.delay()
         if not assist:
-            self.pending = {
-                "t_react": t_react,
-                "t_ret": t_ret,
-                "t_back": t_back,
-                "lean": self.rng.uniform(0.08, 0.22),
-                "step": self.rng.uniform(0.06, 0.1) if self.rng.uniform() < 0.3 else 0.0,
-                "away": np.zeros(3),
-            }
+            self.pending = {"t_react": t_react, "t_ret": t_ret, "t_back": t_back}
+            self.pending.update(self.avoidance(comp.pos))
             if not parallel:
                 near = comp.pos + np.array([0.06, 0.0, 0.09]) + self.rng.normal(0, 0.015, 3)
                 self.reach(self.dom, near, self.th)  # hand stays by the released part
@@ -583,6 +606,25 @@ class Scheduler:
         self.label(t_react, t_back + 0.3, "assist", "robot")
         self.th = t_back
         self.look(self.ready, t_back)
+
+    def avoidance(self, target: np.ndarray) -> dict:
+        """How the person makes room for a robot coming to ``target`` (3,) in the case.
+
+        The closer the robot's target is to the person (larger x), the further they lean back
+        and the likelier they step back; the hands retract away from the target's side. Which
+        part the robot goes for shows in its heading, so its motion predicts the avoidance.
+
+        Returns:
+            ``{"lean": rad, "step": m (0: no step), "away": (3,) hand offset}``.
+        """
+        close = float(np.clip((target[0] - 0.35) / 0.3, 0.0, 1.0))
+        lateral = float(np.tanh((target[1] - self.center[1]) / 0.1))
+        step = self.rng.uniform() < 0.1 + 0.4 * close
+        return {
+            "lean": self.rng.uniform(0.07, 0.14) + 0.1 * close,
+            "step": self.rng.uniform(0.06, 0.1) if step else 0.0,
+            "away": np.array([0.04 * close, -0.07 * lateral, 0.0]),
+        }
 
     def aside(self, comp: Component) -> None:
         """The person puts a part on the table (no robot involved)."""
