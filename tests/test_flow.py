@@ -7,7 +7,14 @@ import math
 import pytest
 import torch
 
-from prediflow.flow import estimate_alpha, flow_matching_loss, integrate, sample_path
+from prediflow.flow import (
+    estimate_alpha,
+    flow_matching_loss,
+    integrate,
+    sample_path,
+    sample_times,
+    solver_times,
+)
 
 
 def test_sample_path_endpoints_and_velocity():
@@ -94,3 +101,35 @@ def test_integrate_passes_batch_times():
     seen = []
     integrate(lambda x, t: seen.append(t.clone()) or torch.zeros_like(x), torch.zeros(3, 2), 4)
     assert [s.tolist() for s in seen] == [[k / 4] * 3 for k in range(4)]
+
+
+@pytest.mark.parametrize(("n_steps", "method"), [(1, "euler"), (4, "euler"), (3, "midpoint")])
+def test_solver_times_are_the_times_integrate_queries(n_steps, method):
+    seen: list[float] = []
+
+    def velocity(x, t):
+        seen.append(float(t[0]))
+        return torch.zeros_like(x)
+
+    integrate(velocity, torch.zeros(2, 3), n_steps, method)
+    grid = solver_times(n_steps, method)
+    assert sorted(set(round(s, 6) for s in seen)) == [round(float(g), 6) for g in grid]
+    torch.testing.assert_close(solver_times(1), torch.zeros(1))
+
+
+def test_sample_times_grid_share():
+    torch.manual_seed(0)
+    t = sample_times(20_000)  # uniform
+    assert 0.0 <= float(t.min()) and float(t.max()) < 1.0
+    assert float(t.mean()) == pytest.approx(0.5, abs=0.01)
+    assert float((t == 0).float().mean()) == 0.0
+    grid = torch.tensor([0.0, 0.5])
+    t = sample_times(20_000, grid, 0.3)
+    on = (t == 0.0) | (t == 0.5)
+    assert float(on.float().mean()) == pytest.approx(0.3, abs=0.015)
+    assert float((t == 0.0).float().mean()) == pytest.approx(0.15, abs=0.01)
+    assert torch.isin(sample_times(100, grid, 1.0), grid).all()
+    with pytest.raises(ValueError, match="grid_frac"):
+        sample_times(4, grid, 1.5)
+    with pytest.raises(ValueError, match="grid"):
+        sample_times(4, None, 0.5)

@@ -15,3 +15,7 @@ net:
   t_scale: 1000.0
   # velocity (the paper: the net outputs u) or data (the net outputs x_1, u = (x_1 - Y_t)/(1 - t)).
   param: velocity
+  # Share of training times drawn from the solver's query times (one Euler step: t = 0) instead
+  # of U[0, 1). 0 = the paper's uniform sampling (size=paper); the CPU recipe uses 0.5, because
+  # one-step inference only queries t = 0 (docs/method.md).
+  grid_frac: ${oc.select:size.refiner.grid_frac,0.0}

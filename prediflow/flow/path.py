@@ -54,6 +54,42 @@ def sample_path(x1: Tensor, x0: Tensor, t: Tensor) -> PathSample:
     return PathSample(x_t=tb * x1 + (1 - tb) * x0, target_velocity=x1 - x0)
 
 
+def sample_times(
+    batch: int,
+    grid: Tensor | None = None,
+    grid_frac: float = 0.0,
+    *,
+    dtype: torch.dtype = torch.float32,
+    device: torch.device | str | None = None,
+) -> Tensor:
+    """Training times: ``t ~ U[0, 1)``, except a ``grid_frac`` share drawn from ``grid``.
+
+    ``grid_frac = 0`` is the paper's uniform sampling. With ``grid`` the times a fixed-step
+    solver queries (``solver_times``; one Euler step queries only ``t = 0``), ``grid_frac > 0``
+    spends that share of the training signal exactly where inference evaluates the velocity,
+    while the uniform rest keeps the whole flow trained (so other ``n_steps`` still work).
+
+    Args:
+        batch: B, number of times.
+        grid: (S,) candidate times, drawn uniformly; required when ``grid_frac > 0``.
+        grid_frac: share of the batch (in expectation) drawn from ``grid``, in [0, 1].
+
+    Returns:
+        (B,) times in [0, 1].
+    """
+    if not 0.0 <= grid_frac <= 1.0:
+        raise ValueError(f"grid_frac must be in [0, 1], got {grid_frac}")
+    t = torch.rand(batch, dtype=dtype, device=device)  # (B,)
+    if grid_frac == 0.0:
+        return t
+    if grid is None or grid.numel() == 0:
+        raise ValueError("grid_frac > 0 needs a non-empty grid of times")
+    grid = grid.to(dtype=dtype, device=t.device)
+    on_grid = torch.rand(batch, device=t.device) < grid_frac  # (B,)
+    pick = grid[torch.randint(grid.numel(), (batch,), device=t.device)]  # (B,)
+    return torch.where(on_grid, pick, t)
+
+
 def flow_matching_loss(u_pred: Tensor, target: Tensor) -> Tensor:
     """Mean squared error between predicted and target velocities (mean over all elements).
 

@@ -51,3 +51,21 @@ def integrate(
             x_mid = x + (0.5 * h) * velocity_fn(x, t)
             x = x + h * velocity_fn(x_mid, t + 0.5 * h)
     return x
+
+
+def solver_times(n_steps: int = 1, method: str = "euler") -> Tensor:
+    """The times at which :func:`integrate` evaluates the velocity.
+
+    Euler queries ``t_k = k h``; midpoint also ``t_k + h / 2`` (``h = 1 / n_steps``). One Euler
+    step queries only ``t = 0``.
+
+    Returns:
+        (S,) sorted float32 times in [0, 1).
+    """
+    if not isinstance(n_steps, int) or not 1 <= n_steps <= 1000:
+        raise ValueError(f"n_steps must be an int in [1, 1000], got {n_steps!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    k = torch.arange(n_steps, dtype=torch.float64)
+    times = k if method == "euler" else torch.cat([k, k + 0.5]).sort().values
+    return (times / n_steps).to(torch.float32)

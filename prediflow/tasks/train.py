@@ -184,5 +184,6 @@ def run_summary(cfg: DictConfig) -> dict[str, Any]:
         "m": int(cfg.eval.m),
         "n_steps": int(rnet.get("n_steps", 1)) if rnet else None,
         "param": str(rnet.get("param", "velocity")) if rnet and "n_steps" in rnet else None,
+        "grid_frac": float(rnet.get("grid_frac", 0.0)) if rnet and "n_steps" in rnet else None,
         "device": "cuda" if torch.cuda.is_available() else "cpu",
     }

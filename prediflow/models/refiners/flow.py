@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from prediflow.flow import flow_matching_loss, integrate, sample_path
+from prediflow.flow import flow_matching_loss, integrate, sample_path, sample_times, solver_times
 from prediflow.flow.solver import METHODS
 from prediflow.models.refiners.base import InteractionSETransformerNet, Refiner
 
@@ -50,6 +50,10 @@ class FlowRefiner(Refiner):
         t_scale: time multiplier of the sinusoidal embedding (``t in [0, 1]``).
         param: ``"velocity"`` (the paper: the network is u) or ``"data"`` (it predicts x_1;
             see :meth:`velocity`). Inference and ``n_steps`` work the same for both.
+        grid_frac: share of training times drawn from the solver's own query times (one Euler
+            step: ``t = 0``) instead of ``U[0, 1)``; 0 is the paper's uniform sampling. One-step
+            inference only ever evaluates ``u(., 0)``, which uniform sampling trains on a
+            vanishing share of the batch (``docs/method.md``).
     """
 
     def __init__(
@@ -67,6 +71,7 @@ class FlowRefiner(Refiner):
         solver: str = "euler",
         t_scale: float = 1000.0,
         param: str = "velocity",
+        grid_frac: float = 0.0,
     ) -> None:
         super().__init__(n_coeffs, dim, robot_dim)
         if param not in ("velocity", "data"):
@@ -77,6 +82,9 @@ class FlowRefiner(Refiner):
         if solver not in METHODS:
             raise ValueError(f"solver must be one of {METHODS}, got {solver!r}")
         self.n_steps, self.solver = n_steps, solver
+        if not 0.0 <= grid_frac <= 1.0:
+            raise ValueError(f"grid_frac must be in [0, 1], got {grid_frac!r}")
+        self.grid_frac = float(grid_frac)
         self.net = InteractionSETransformerNet(
             n_coeffs,
             dim,
@@ -108,7 +116,10 @@ class FlowRefiner(Refiner):
     def _loss(self, y, y_init, cond_h, cond_r, alpha):
         x1 = alpha * (y - y_init)  # (B, L, D) scaled residual, the "data"
         x0 = torch.randn_like(x1)  # (B, L, D) source noise
-        t = torch.rand(x1.shape[0], dtype=x1.dtype, device=x1.device)  # (B,)
+        grid = solver_times(self.n_steps, self.solver) if self.grid_frac > 0 else None
+        t = sample_times(
+            x1.shape[0], grid, self.grid_frac, dtype=x1.dtype, device=x1.device
+        )  # (B,)
         path = sample_path(x1, x0, t)
         if self.param == "data":  # the velocity loss weighted by (1 - t)^2: an x_1 regression
             return flow_matching_loss(self.net(path.x_t, y_init, cond_h, cond_r, t), x1)
