@@ -353,3 +353,29 @@ def test_cli_subprocess(sweep: Path, tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert str(sweep / "x" / "metrics.json") in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_readme_block_is_replaced(sweep: Path, tmp_path: Path) -> None:
+    from prediflow.report.__main__ import BEGIN, END, main, replace_block
+
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# Title\n\nintro\n{BEGIN}\nold table\n{END}\n\n## Next\n")
+    assert (
+        main([str(sweep), "--out", str(tmp_path / "r"), "--no-plot", "--readme", str(readme)]) == 0
+    )
+    text = readme.read_text()
+    assert "old table" not in text and text.startswith("# Title\n\nintro\n")
+    assert text.endswith(f"{END}\n\n## Next\n")
+    block = text.split(BEGIN)[1].split(END)[0]
+    assert "Percentage of improvement" in block
+    assert f"python -m prediflow.report {sweep}" in block
+    assert block.strip().endswith((tmp_path / "r" / "tables.md").read_text().strip())
+    # Running it again replaces the block instead of appending a second one.
+    assert (
+        main([str(sweep), "--out", str(tmp_path / "r"), "--no-plot", "--readme", str(readme)]) == 0
+    )
+    assert readme.read_text() == text
+    with pytest.raises(ValueError, match="block"):
+        replace_block("no markers", "x")
+    readme.write_text("no markers here")
+    assert main([str(sweep), "--no-plot", "--readme", str(readme)]) == 2
