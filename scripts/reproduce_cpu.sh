@@ -14,6 +14,9 @@ $PY train.py -m experiment=cpu refiner=flow,det,gcn robot_cond=true,false \
   hydra.sweep.dir=$OUT/refiners
 # The predictor-only row with the same protocol.
 $PY train.py experiment=cpu refiner=none hydra.run.dir=$OUT/refiners/none
+# PrediFlow with the paper's uniform training times (size=cpu draws half of them at t = 0).
+$PY train.py experiment=cpu refiner=flow size.refiner.grid_frac=0.0 \
+  hydra.run.dir=$OUT/refiners/flow_uniform_t
 # Table III: the trained PrediFlow model evaluated with agg=all (no retraining), and more Euler
 # steps (an option the paper does not have).
 CKPT=$(ls $OUT/refiners/*refiner=flow,robot_cond=[Tt]rue/checkpoints/prediflow.pt | head -1)
@@ -38,4 +41,4 @@ $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=1
 $PY pretrain.py experiment=cpu predictor=swiftdiff predictor.train.mode=data \
   hydra.run.dir=$OUT/predictors/swiftdiff_direct
 
-$PY -m prediflow.report $OUT --out $OUT
+$PY -m prediflow.report $OUT --out $OUT --readme README.md
