@@ -87,8 +87,13 @@ def evaluate_split(
     groups = dm.groups(split)
     fps, t_obs = dm.fps, dm.spec.t_obs
     use_robot = robot_links is not None and ds.with_robot
-    names = ["model", "predictor", "sample_mean", "last_frame",
-             *[f"shrink@{lam:g}" for lam in shrink_grid]]
+    names = [
+        "model",
+        "predictor",
+        "sample_mean",
+        "last_frame",
+        *[f"shrink@{lam:g}" for lam in shrink_grid],
+    ]
     if model.refiner is None:
         names.remove("model")
     meters = {

@@ -120,7 +120,7 @@ def test_solver_times_are_the_times_integrate_queries(n_steps, method):
 def test_sample_times_grid_share():
     torch.manual_seed(0)
     t = sample_times(20_000)  # uniform
-    assert 0.0 <= float(t.min()) and float(t.max()) < 1.0
+    assert float(t.min()) >= 0.0 and float(t.max()) < 1.0
     assert float(t.mean()) == pytest.approx(0.5, abs=0.01)
     assert float((t == 0).float().mean()) == 0.0
     grid = torch.tensor([0.0, 0.5])

@@ -320,7 +320,10 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
             get = _getter(g, "baselines/last_frame/")
             if _has_bmw(get):
                 base_rows.append(
-                    Row("Constant pose (last observed frame held)", [Cell((None,)), *_bmw_cells(get)])
+                    Row(
+                        "Constant pose (last observed frame held)",
+                        [Cell((None,)), *_bmw_cells(get)],
+                    )
                 )
                 break
         done: set[object] = set()
