@@ -20,14 +20,11 @@ $PY train.py experiment=cpu refiner=flow size.refiner.grid_frac=0.0 \
 # Table III: the trained PrediFlow model evaluated with agg=all (no retraining), and more Euler
 # steps (an option the paper does not have).
 CKPT=$(ls $OUT/refiners/*refiner=flow,robot_cond=[Tt]rue/checkpoints/prediflow.pt | head -1)
-$PY evaluate.py "ckpt='$CKPT'" agg=all hydra.run.dir=$OUT/refiners/flow_agg_all
-$PY evaluate.py "ckpt='$CKPT'" n_steps=8 agg=all hydra.run.dir=$OUT/refiners/flow_steps8_agg_all
+# Test split only; S = N M = 500 samples per window makes these the slowest evaluations.
+$PY evaluate.py "ckpt='$CKPT'" agg=all "splits=[test]" hydra.run.dir=$OUT/refiners/flow_agg_all
+$PY evaluate.py "ckpt='$CKPT'" n_steps=8 agg=all "splits=[test]" \
+  hydra.run.dir=$OUT/refiners/flow_steps8_agg_all
 
-# The flow refiner with the data (x_1) parameterisation, with and without the robot.
-$PY train.py -m experiment=cpu refiner=flow refiner.net.param=data robot_cond=true,false \
-  hydra.sweep.dir=$OUT/refiners_data
-CKPT2=$(ls $OUT/refiners_data/*robot_cond=[Tt]rue/checkpoints/prediflow.pt | head -1)
-$PY evaluate.py "ckpt='$CKPT2'" agg=all hydra.run.dir=$OUT/refiners_data/flow_data_agg_all
 
 # Table II (predictor rows). TransFusion and SwiftDiff are the cached ones above (mode=eval);
 # HumanMAC and DLow are trained here.
@@ -40,5 +37,9 @@ $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=1
 # SwiftDiff's student trained directly on data, for comparison with distillation.
 $PY pretrain.py experiment=cpu predictor=swiftdiff predictor.train.mode=data \
   hydra.run.dir=$OUT/predictors/swiftdiff_direct
+
+# The flow refiner with the data (x_1) parameterisation, with and without the robot.
+$PY train.py -m experiment=cpu refiner=flow refiner.net.param=data robot_cond=true,false \
+  hydra.sweep.dir=$OUT/refiners_data
 
 $PY -m prediflow.report $OUT --out $OUT --readme README.md

@@ -13,7 +13,7 @@ data:
   max_eval_windows: 160
 
 trainer:
-  max_epochs: 12
+  max_epochs: 24
   log_every_n_steps: 8
 
 optim:
