@@ -200,3 +200,13 @@ def test_distillation_losses_fall() -> None:
     loss = distiller.loss(toy_windows(4, torch.Generator().manual_seed(0)))
     assert torch.isfinite(loss)
     assert distiller.sample(cond[:2], 3).shape == (2, 3, L, D)
+
+
+def test_dlow_pairwise_distances_match_explicit_differences() -> None:
+    from prediflow.models.predictors.dlow import pairwise_sq_dists
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(3, 5, 7, generator=g, dtype=torch.float64)
+    explicit = (x[:, :, None] - x[:, None, :]).pow(2).sum(-1)  # (3, 5, 5)
+    torch.testing.assert_close(pairwise_sq_dists(x), explicit)
+    assert torch.diagonal(pairwise_sq_dists(x), dim1=1, dim2=2).abs().max() < 1e-12

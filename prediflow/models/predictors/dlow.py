@@ -33,6 +33,18 @@ from torch import Tensor, nn
 from prediflow.models.predictors.base import Predictor
 
 
+def pairwise_sq_dists(x: Tensor) -> Tensor:
+    """Squared Euclidean distances between the rows of each batch: (B, K, F) -> (B, K, K).
+
+    Uses ``|a|^2 + |b|^2 - 2 a.b`` (clamped at 0), so memory is O(B K^2) instead of the
+    O(B K^2 F) of differencing every pair (DLow's 50 codes x 8640 features x batch 256 would
+    need ~11 GB that way).
+    """
+    sq = x.pow(2).sum(-1)  # (B, K)
+    gram = x @ x.transpose(-1, -2)  # (B, K, K)
+    return (sq[:, :, None] + sq[:, None, :] - 2.0 * gram).clamp_min(0.0)
+
+
 def tanh_mlp(in_dim: int, hidden: Sequence[int]) -> nn.Sequential:
     """``Linear -> Tanh`` for every hidden size (DLow's MLP); empty ``hidden`` is the identity."""
     layers: list[nn.Module] = []
@@ -302,7 +314,7 @@ class DLow(Predictor):
         diversity = kl.new_zeros(())
         if self.nk > 1:  # no pairs for a single code
             i, j = torch.triu_indices(self.nk, self.nk, offset=1, device=hist.device)
-            dist2 = (y_gen[:, i] - y_gen[:, j]).pow(2).sum(-1)  # (B, nk(nk-1)/2)
+            dist2 = pairwise_sq_dists(y_gen)[:, i, j]  # (B, nk(nk-1)/2)
             diversity = (-dist2 / self.d_scale).exp().mean()
         recon = (y_gen - y.flatten(1)[:, None]).pow(2).sum(-1).min(dim=1).values.mean()
         return self.lambda_kl * kl + self.lambda_j * diversity + self.lambda_recon * recon
