@@ -379,3 +379,18 @@ def test_readme_block_is_replaced(sweep: Path, tmp_path: Path) -> None:
         replace_block("no markers", "x")
     readme.write_text("no markers here")
     assert main([str(sweep), "--no-plot", "--readme", str(readme)]) == 2
+
+
+def test_reevaluations_do_not_split_or_double_groups(tmp_path: Path) -> None:
+    from prediflow.report.runs import group_runs, load_runs
+
+    base = {"refiner": "none", "predictor": "swiftdiff", "robot_cond": False, "agg": "mean"}
+    body = {"test": {"ade_best": 0.2, "ade_median": 0.3, "ade_worst": 0.4}}
+    for name, extra in [("a", {"seed": 0, "n_steps": None}), ("b", {"seed": 0, "ckpt": "x.pt"})]:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "metrics.json").write_text(
+            json.dumps({**body, "config": {**base, **extra}})
+        )
+    groups = group_runs(load_runs(tmp_path))
+    assert len(groups) == 1 and groups[0].name == "SwiftDiff"
+    assert groups[0].get("test/ade_median").n == 1  # one result, not two seeds

@@ -41,6 +41,8 @@ REFINER_NAMES = {
 }
 # Config keys that differ between seeds of one experiment and so do not split groups.
 SEED_KEYS = ("seed",)
+# Provenance, not configuration: a re-evaluation of a checkpoint names the file it read.
+PROVENANCE_KEYS = ("ckpt",)
 
 
 class MetricsFileError(ValueError):
@@ -214,10 +216,29 @@ def _stat(values: list[float]) -> Stat:
     return Stat(mean, std, n)
 
 
+def _shared_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The config without seed and provenance keys; a ``None`` value counts as absent."""
+    drop = SEED_KEYS + PROVENANCE_KEYS
+    return {k: v for k, v in config.items() if k not in drop and v is not None}
+
+
 def _config_key(config: Mapping[str, Any]) -> str:
-    return json.dumps(
-        {k: v for k, v in config.items() if k not in SEED_KEYS}, sort_keys=True, default=str
-    )
+    return json.dumps(_shared_config(config), sort_keys=True, default=str)
+
+
+def _one_per_seed(members: list[Run]) -> list[Run]:
+    """Keep the first run of each seed: the same config and seed evaluated twice (e.g. the
+    predictor-only row of a refiner sweep and of a predictor sweep) is one result, not two."""
+    seen: dict[Any, Run] = {}
+    for run in members:
+        seed = run.config.get("seed")
+        if seed in seen:
+            log.info(
+                "%s repeats config and seed of %s: using the latter", run.path, seen[seed].path
+            )
+            continue
+        seen[seed] = run
+    return list(seen.values())
 
 
 def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
@@ -237,10 +258,11 @@ def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
         by_key.setdefault(_config_key(run.config), []).append(run)
     groups = []
     for members in by_key.values():
+        members = _one_per_seed(members)
         flats = [r.flat() for r in members]
         keys = dict.fromkeys(k for f in flats for k in f)  # ordered union
         stats = {k: _stat([f[k] for f in flats if k in f]) for k in keys}
-        config = {k: v for k, v in members[0].config.items() if k not in SEED_KEYS}
+        config = _shared_config(members[0].config)
         groups.append(RunGroup(run_name(config), config, members, stats))
     _disambiguate(groups)
     return groups
