@@ -6,6 +6,8 @@
 refiner: {latent: 128, depth: 3, n_heads: 4, ff_dim: 256, dropout: 0.0, grid_frac: 0.5}
 gcn: {hidden: 128, num_stage: 2, dropout: 0.1}
 transfusion: {latent: 128, depth: 3, ff_dim: 256, ddim_steps: 20, max_epochs: 48, lr: 1.0e-3}
-humanmac: {latent: 128, depth: 2, ff_dim: 256, ddim_steps: 20, max_epochs: 12, lr: 1.0e-3}
+# 48 epochs (1536 steps) so the EMA weights (decay 0.995) forget their random initialisation:
+# after 12 epochs 0.995^384 = 15 % of them still was, and HumanMAC's samples were not denoised.
+humanmac: {latent: 128, depth: 2, ff_dim: 256, ddim_steps: 20, max_epochs: 48, lr: 1.0e-3}
 swiftdiff: {latent: 128, depth: 3, max_epochs: 8, one_step_epochs: 4, lr: 1.0e-3, two_stage: false}
 dlow: {nz: 32, hidden: 64, vae_epochs: 4, dlow_epochs: 2}
