@@ -38,8 +38,5 @@ $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=1
 $PY pretrain.py experiment=cpu predictor=swiftdiff predictor.train.mode=data \
   hydra.run.dir=$OUT/predictors/swiftdiff_direct
 
-# The flow refiner with the data (x_1) parameterisation, with and without the robot.
-$PY train.py -m experiment=cpu refiner=flow refiner.net.param=data robot_cond=true,false \
-  hydra.sweep.dir=$OUT/refiners_data
-
-$PY -m prediflow.report $OUT --out $OUT --readme README.md
+$PY -m prediflow.report $OUT --out $OUT --readme docs/results.md
+$PY -m prediflow.report $OUT --out $OUT --no-plot --readme README.md
