@@ -18,6 +18,14 @@ VelocityFn = Callable[[Tensor, Tensor], Tensor]
 METHODS = ("euler", "midpoint")
 
 
+def _check_solver(n_steps: int, method: str) -> None:
+    """Raise ValueError for ``n_steps`` outside [1, 1000] or an unknown method."""
+    if not isinstance(n_steps, int) or not 1 <= n_steps <= 1000:
+        raise ValueError(f"n_steps must be an int in [1, 1000], got {n_steps!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+
+
 def integrate(
     velocity_fn: VelocityFn, x0: Tensor, n_steps: int = 1, method: str = "euler"
 ) -> Tensor:
@@ -36,10 +44,7 @@ def integrate(
     Raises:
         ValueError: for ``n_steps`` outside [1, 1000] or an unknown method.
     """
-    if not isinstance(n_steps, int) or not 1 <= n_steps <= 1000:
-        raise ValueError(f"n_steps must be an int in [1, 1000], got {n_steps!r}")
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    _check_solver(n_steps, method)
     h = 1.0 / n_steps
     x = x0
     ones = torch.ones(x0.shape[0], dtype=x0.dtype, device=x0.device)  # (B,)
@@ -62,10 +67,7 @@ def solver_times(n_steps: int = 1, method: str = "euler") -> Tensor:
     Returns:
         (S,) sorted float32 times in [0, 1).
     """
-    if not isinstance(n_steps, int) or not 1 <= n_steps <= 1000:
-        raise ValueError(f"n_steps must be an int in [1, 1000], got {n_steps!r}")
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    _check_solver(n_steps, method)
     k = torch.arange(n_steps, dtype=torch.float64)
     times = k if method == "euler" else torch.cat([k, k + 0.5]).sort().values
     return (times / n_steps).to(torch.float32)

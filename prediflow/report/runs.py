@@ -234,7 +234,9 @@ def _one_per_seed(members: list[Run]) -> list[Run]:
         seed = run.config.get("seed")
         if seed in seen:
             log.info(
-                "%s repeats config and seed of %s: using the latter", run.path, seen[seed].path
+                "%s repeats config and seed of %s: keeping the earlier run",
+                run.path,
+                seen[seed].path,
             )
             continue
         seen[seed] = run
