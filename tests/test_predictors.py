@@ -210,3 +210,53 @@ def test_dlow_pairwise_distances_match_explicit_differences() -> None:
     explicit = (x[:, :, None] - x[:, None, :]).pow(2).sum(-1)  # (3, 5, 5)
     torch.testing.assert_close(pairwise_sq_dists(x), explicit)
     assert torch.diagonal(pairwise_sq_dists(x), dim1=1, dim2=2).abs().max() < 1e-12
+
+
+@pytest.mark.parametrize("name", ["transfusion", "humanmac", "swiftdiff"])
+def test_coeff_norm_gives_unit_rms_coefficients_and_survives_a_round_trip(
+    name: str, tmp_path: Path
+) -> None:
+    x = toy_windows(256, torch.Generator().manual_seed(0)) * torch.linspace(0.5, 2.0, D)
+    model = FACTORIES[name](coeff_norm=True, data_scale=0.1)
+    std = model.fit_coeff_scale(x)
+    x0, _ = model.split_window(x)  # (B, L, D) working coordinates
+    torch.testing.assert_close(x0.pow(2).mean(dim=(0, 2)).sqrt(), torch.ones(L))
+    assert std.max() / std.min() > 5  # the toy's coefficients really differ in scale
+    # The fitted scale is saved with the weights and sampling is unchanged after a reload.
+    perturb(model).eval()
+    torch.save(model.state_dict(), tmp_path / "m.pt")
+    other = FACTORIES[name](coeff_norm=True, data_scale=0.1)
+    other.load_state_dict(torch.load(tmp_path / "m.pt", weights_only=True))
+    other.eval()
+    torch.testing.assert_close(other.coeff_std, std)
+    cond = model.condition(x[:2, :T_OBS])
+    g = torch.Generator().manual_seed(5)
+    a = model.sample(cond, 3, torch.Generator().manual_seed(5))
+    torch.testing.assert_close(a, other.sample(cond, 3, g))
+
+
+def test_fit_coeff_scale_rejects_bad_input() -> None:
+    with pytest.raises(ValueError, match="coeff_norm=True"):
+        FACTORIES["swiftdiff"]().fit_coeff_scale(torch.zeros(4, T, D))
+    model = FACTORIES["swiftdiff"](coeff_norm=True)
+    bad = toy_windows(4, torch.Generator().manual_seed(0))
+    bad[0, 3, 1] = float("nan")
+    with pytest.raises(ValueError, match="NaN"):
+        model.fit_coeff_scale(bad)
+    with pytest.raises(ValueError, match="are 0 in every window"):
+        model.fit_coeff_scale(torch.ones(4, T, D))
+
+
+def test_distilled_student_shares_the_teacher_scale() -> None:
+    from prediflow.tasks.pretrain import share_working_scale
+
+    x = toy_windows(64, torch.Generator().manual_seed(2))
+    teacher = FACTORIES["transfusion"](coeff_norm=True, data_scale=0.1)
+    teacher.fit_coeff_scale(x)
+    student = FACTORIES["swiftdiff"](coeff_norm=True, data_scale=0.1)
+    share_working_scale(student, FrozenPredictor(teacher))
+    torch.testing.assert_close(student.coeff_std, teacher.coeff_std)
+    with pytest.raises(ValueError, match="coeff_norm"):
+        share_working_scale(FACTORIES["swiftdiff"](data_scale=0.1), teacher)
+    with pytest.raises(ValueError, match="data_scale"):
+        share_working_scale(FACTORIES["swiftdiff"](coeff_norm=True), teacher)

@@ -137,3 +137,17 @@ def test_render_strip(tiny, tmp_path):
 
     out = render_strip(tiny[0], [0, 60], tmp_path / "strip.png", title="tiny")
     assert out.stat().st_size > 10_000
+
+
+def test_event_frames_span_the_first_segment(tiny):
+    from prediflow.data.sim.render import event_frames
+
+    trial = next(t for t in tiny if "handover_r2h" in {t.event_names[e] for e in t.events})
+    code = trial.event_names.index("handover_r2h")
+    frames = event_frames(trial, "handover_r2h", n=4, lead_s=0.5)
+    first = int(np.flatnonzero(trial.events == code)[0])
+    assert len(frames) == 4 and frames == sorted(frames)
+    assert frames[0] == max(first - 30, 0)
+    assert trial.events[frames[-1]] == code and trial.events[frames[-1] + 1] != code
+    with pytest.raises(ValueError, match="unknown event"):
+        event_frames(trial, "juggling")

@@ -129,6 +129,7 @@ class TransFusion(DiffusionPredictor):
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
         data_scale: float = 1.0,
+        coeff_norm: bool = False,
         one_step: bool = False,
         one_step_ddim_steps: int = 50,
     ) -> None:
@@ -136,7 +137,16 @@ class TransFusion(DiffusionPredictor):
             3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout, se_reduction
         )
         super().__init__(
-            net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond, data_scale
+            net,
+            t_obs,
+            t_pred,
+            n_joints,
+            n_coeffs,
+            noise_steps,
+            ddim_steps,
+            p_uncond,
+            data_scale,
+            coeff_norm,
         )
         self.one_step = one_step
         self.t_star = self.diffusion.last_timestep(one_step_ddim_steps)
@@ -162,7 +172,16 @@ class TransFusion(DiffusionPredictor):
             (B, N, L, D) coefficients, mask-completed unless ``complete=False``.
         """
         return self.diffusion.one_step_sample(
-            self.net, cond, n, self.t_obs, self.n_frames, self.t_star, generator, x_T, complete
+            self.net,
+            cond,
+            n,
+            self.t_obs,
+            self.n_frames,
+            self.t_star,
+            generator,
+            x_T,
+            complete,
+            coeff_scale=self.coeff_scale,
         )
 
     def sample_ddim(
@@ -178,5 +197,13 @@ class TransFusion(DiffusionPredictor):
             (B, N, L, D) completed coefficients.
         """
         return self.diffusion.ddim_sample(
-            self.net, cond, n, self.t_obs, self.n_frames, self.ddim_steps, generator, x_T
+            self.net,
+            cond,
+            n,
+            self.t_obs,
+            self.n_frames,
+            self.ddim_steps,
+            generator,
+            x_T,
+            coeff_scale=self.coeff_scale,
         )
