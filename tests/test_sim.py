@@ -122,14 +122,18 @@ def test_save_load_round_trip(tiny, tmp_path):
     assert back[0].meta["segments"] == tiny[0].meta["segments"]
 
 
-def test_robot_past_helps_predict_human_future(tiny):
-    """The measured margins (tiny, seeds 0..4, ridge 3): robot-to-human handover windows
-    13.0-18.3 %, overall held-out gain -1.0-4.8 % (seed 0, the fixture: -1.0 %; the tiny
-    held-out split has only ~150 windows, most of them without a robot move). The asserted
-    margins leave room below those; the full study's margins are reported in docs/hrc_sim.md."""
-    r = interaction_probe(tiny, ridge=3.0)["heldout"]
-    assert r["per_event"]["handover_r2h"]["gain"] > 0.10
-    assert r["gain"] > -0.02  # overall, the robot stream does not hurt on the tiny split
+def test_robot_past_helps_predict_human_future():
+    """The probe on a tiny study large enough to fit a ridge on (10 trials of 60 s, split
+    8/1/1, 3 people: 1.1-1.5 s to generate, ~230 held-out windows). Measured with ridge 1 on
+    seeds 0..9: overall held-out gain 2.7-6.2 % (seed 0: 3.7 %), robot-to-human handover
+    windows 10.4-17.3 % (seed 0: 10.4 %). On the 6-trial fixture the overall gain ranged from
+    -1.0 to 4.8 %: with 4 training trials the robot features mostly add variance. The full
+    study's margins are reported in docs/hrc_sim.md."""
+    study = simulate_study(n_trials=10, split=(8, 1, 1), trial_seconds=60.0, n_subjects=3, seed=0)
+    r = interaction_probe(study, ridge=1.0)["heldout"]
+    assert r["gain"] > 0.02  # the robot's past improves the prediction of the human's future
+    assert r["ade_robot"] < r["ade_human"]
+    assert r["per_event"]["handover_r2h"]["gain"] > 0.08
 
 
 def test_render_strip(tiny, tmp_path):
