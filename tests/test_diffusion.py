@@ -147,17 +147,3 @@ def test_samplers_are_reproducible_with_a_generator_and_accept_start_noise() -> 
     x_T = torch.randn(3, 4, L, D)
     one = diff.one_step_sample(model, cond, 4, T_OBS, T, 981, x_T=x_T, complete=False)
     torch.testing.assert_close(one, diff.one_step_x0(0.5 * x_T, x_T, 981))
-
-
-def test_projector_in_scaled_coordinates_equals_completion_in_raw_coordinates() -> None:
-    # z = x / s per coefficient: completing z with S^-1 P S must give S^-1 of completing x.
-    cond = _cond()  # (B, L, D)
-    g = torch.Generator().manual_seed(3)
-    s = torch.rand(L, generator=g, dtype=cond.dtype) * 2 + 0.1  # (L,)
-    x = torch.randn(3, L, D, dtype=cond.dtype, generator=g)
-    raw = complete_history(x, cond, T_OBS, T)  # (B, L, D)
-    proj_z = history_projector(L, T_OBS, T, dtype=cond.dtype, coeff_scale=s)
-    z, z_o = x / s[:, None], cond / s[:, None]
-    torch.testing.assert_close(z + proj_z @ (z_o - z), raw / s[:, None])
-    with pytest.raises(ValueError, match="coeff_scale"):
-        history_projector(L, T_OBS, T, coeff_scale=torch.zeros(L))

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
-import torch
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
@@ -97,40 +96,6 @@ def fit_stage(
     return module.trained()
 
 
-def fit_working_scale(predictor: nn.Module, dm: Any, n_windows: int = 4096) -> None:
-    """Fit ``coeff_std`` of a ``coeff_norm`` predictor on epoch-0 training windows (else no-op).
-
-    Args:
-        predictor: the predictor about to be trained.
-        dm: the set-up datamodule.
-        n_windows: at most this many training windows are used.
-    """
-    if not getattr(predictor, "coeff_norm", False):
-        return
-    ds = dm.train_dataset(0)
-    idx = range(min(n_windows, len(ds)))
-    x = torch.stack([ds[i]["human"] for i in idx]).flatten(-2).float()  # (W, T, 3J)
-    std = predictor.fit_coeff_scale(x)
-    log.info("coeff_std fitted on %d windows: %s", len(idx), [round(v, 3) for v in std.tolist()])
-
-
-def share_working_scale(student: nn.Module, teacher: nn.Module) -> None:
-    """Give a distilled student its teacher's working coordinates (same noise, same space).
-
-    Raises:
-        ValueError: the two disagree on ``data_scale`` or ``coeff_norm``.
-    """
-    t = getattr(teacher, "predictor", teacher)
-    for key in ("data_scale", "coeff_norm"):
-        if getattr(student, key, None) != getattr(t, key, None):
-            raise ValueError(
-                f"distillation: the student's {key} ({getattr(student, key, None)}) differs from"
-                f" the teacher's ({getattr(t, key, None)}); they must sample in the same space"
-            )
-    if student.coeff_norm:
-        student.coeff_std.copy_(t.coeff_std)
-
-
 def train_predictor(
     pcfg: dict[str, Any],
     cfg: DictConfig,
@@ -145,7 +110,6 @@ def train_predictor(
     mode = tcfg.get("mode", "data")
     if mode == "data":
         predictor = build_predictor_net(pcfg, dims)
-        fit_working_scale(predictor, dm)
         stages = tcfg.get("stages")
         if not stages:
             return fit_stage(
@@ -174,7 +138,6 @@ def train_predictor(
         raise ValueError("predictor.train.mode=distill needs a predictor.teacher config")
     teacher = obtain_predictor_from(pcfg["teacher"], cfg, dm)
     student = build_predictor_net(pcfg, dims)
-    share_working_scale(student, teacher)
     if not tcfg.get("two_stage", True):
         # One stage: the student's one-step x0 matches the teacher's DDIM sample directly.
         trainee = Distiller(student, FrozenPredictor(teacher), stage="one_step_teacher")

@@ -32,21 +32,10 @@ class Predictor(nn.Module):
         n_coeffs: L, DCT coefficients kept over the T-frame window.
         data_scale: the model works on ``(x - last observed pose) / data_scale``; 0.1 m puts
             the motion of hrc_sim at about unit scale (see :meth:`offset`).
-        coeff_norm: also divide DCT coefficient l by ``coeff_std[l]``, the RMS of coefficient
-            l over the centred training windows (fitted once by :meth:`fit_coeff_scale` and
-            saved with the weights). Without it the lowest coefficient of hrc_sim has RMS 2.6
-            and the highest 0.04 at ``data_scale=0.1``: a 70x spread of signal-to-noise ratios
-            under one diffusion schedule.
     """
 
     def __init__(
-        self,
-        t_obs: int,
-        t_pred: int,
-        n_joints: int,
-        n_coeffs: int = 20,
-        data_scale: float = 1.0,
-        coeff_norm: bool = False,
+        self, t_obs: int, t_pred: int, n_joints: int, n_coeffs: int = 20, data_scale: float = 1.0
     ) -> None:
         super().__init__()
         if not data_scale > 0:
@@ -64,51 +53,6 @@ class Predictor(nn.Module):
         self.dim = 3 * n_joints
         # Constants, rebuilt from the constructor arguments: kept out of the state dict.
         self.register_buffer("dct_m", dct_matrix(self.n_frames, n_coeffs), persistent=False)
-        self.coeff_norm = bool(coeff_norm)
-        if self.coeff_norm:
-            # Fitted statistics, not constants: persistent, so checkpoints carry them.
-            self.register_buffer("coeff_std", torch.ones(n_coeffs))
-
-    @property
-    def coeff_scale(self) -> Tensor | None:
-        """(L,) per-coefficient scale of the working coordinates, or ``None`` (all equal)."""
-        return self.coeff_std if self.coeff_norm else None
-
-    def work_scale(self, like: Tensor) -> Tensor | float:
-        """What centred coefficients (..., L, D) are divided by: ``data_scale`` [x ``coeff_std``].
-
-        Returns:
-            A float, or an (L, 1) tensor with ``like``'s dtype and device.
-        """
-        if not self.coeff_norm:
-            return self.data_scale
-        return (self.data_scale * self.coeff_std).to(like)[:, None]
-
-    @torch.no_grad()
-    def fit_coeff_scale(self, x_full: Tensor) -> Tensor:
-        """Set ``coeff_std`` to the per-coefficient RMS of centred training windows.
-
-        Args:
-            x_full: (B, T, D) flat training windows (a few thousand are plenty).
-
-        Returns:
-            (L,) the fitted ``coeff_std``.
-
-        Raises:
-            ValueError: without ``coeff_norm``, on non-finite windows, or when a coefficient
-                has no variation at all (its scale would be 0).
-        """
-        if not self.coeff_norm:
-            raise ValueError("fit_coeff_scale needs a predictor built with coeff_norm=True")
-        if not torch.isfinite(x_full).all():
-            raise ValueError("fit_coeff_scale: the training windows contain NaN or inf")
-        x_c, _ = self.center_window(x_full)
-        rms = self.to_dct(x_c).pow(2).mean(dim=(0, 2)).sqrt()  # (L,)
-        if not (rms > 1e-8).all():
-            dead = (rms <= 1e-8).nonzero().flatten().tolist()
-            raise ValueError(f"fit_coeff_scale: DCT coefficients {dead} are 0 in every window")
-        self.coeff_std.copy_(rms.to(self.coeff_std))
-        return self.coeff_std.clone()
 
     def condition(self, human_obs: Tensor) -> Tensor:
         """DCT of the LastFrame-padded observation.
@@ -184,7 +128,7 @@ class Predictor(nn.Module):
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
         shift = self.shift(self.offset(cond))  # (B, L, D)
-        s = self.work_scale(cond)
+        s = self.data_scale
         return self._sample((cond - shift) / s, n, generator) * s + shift[:, None]
 
     def _sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
@@ -204,16 +148,9 @@ class Predictor(nn.Module):
         raise NotImplementedError
 
     def split_window(self, x_full: Tensor) -> tuple[Tensor, Tensor]:
-        """(B, T, D) window -> centred ``(x0 (B, L, D), cond (B, L, D))`` for DCT training.
-
-        Both in the working coordinates of :meth:`sample` (``coeff_std`` applied if enabled).
-        """
+        """(B, T, D) window -> centred ``(x0 (B, L, D), cond (B, L, D))`` for DCT training."""
         x_c, cond_c = self.center_window(x_full)
-        x0 = self.to_dct(x_c)
-        if self.coeff_norm:
-            per_coeff = self.coeff_std.to(x0)[:, None]  # (L, 1)
-            return x0 / per_coeff, cond_c / per_coeff
-        return x0, cond_c
+        return self.to_dct(x_c), cond_c
 
     @torch.no_grad()
     def predict(
@@ -259,9 +196,8 @@ class DiffusionPredictor(Predictor):
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
         data_scale: float = 1.0,
-        coeff_norm: bool = False,
     ) -> None:
-        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale, coeff_norm)
+        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
         self.net = net
         self.diffusion = GaussianDiffusion(noise_steps, ddim_steps)
         self.ddim_steps = ddim_steps
@@ -271,14 +207,7 @@ class DiffusionPredictor(Predictor):
     def _sample(self, cond: Tensor, n: int, generator: torch.Generator | None = None) -> Tensor:
         """DDIM + mask completion in centred coordinates; see :meth:`Predictor.sample`."""
         return self.diffusion.ddim_sample(
-            self.net,
-            cond,
-            n,
-            self.t_obs,
-            self.n_frames,
-            self.ddim_steps,
-            generator,
-            coeff_scale=self.coeff_scale,
+            self.net, cond, n, self.t_obs, self.n_frames, self.ddim_steps, generator
         )
 
     def loss(self, x_full: Tensor, generator: torch.Generator | None = None) -> Tensor:

@@ -98,7 +98,6 @@ def history_projector(
     n_frames: int,
     dtype: torch.dtype = torch.float32,
     device: torch.device | str | None = None,
-    coeff_scale: Tensor | None = None,
 ) -> Tensor:
     """Matrix ``P = D_L M_h D_L^T`` such that ``complete_history(x, o) == x + P @ (o - x)``.
 
@@ -106,19 +105,11 @@ def history_projector(
     ``D_L (M_h D_L^T o + (I - M_h) D_L^T x) = x + P (o - x)``. Samplers use this (L, L) form so
     each step costs an (L, L) product instead of two trips to T frames.
 
-    With per-coefficient working coordinates ``z = S^-1 x`` (``S = diag(coeff_scale)``) the
-    same completion reads ``z + S^-1 P S (z_o - z)``; that matrix is returned instead.
-
     Returns:
         (L, L) projector.
     """
     mat = dct_matrix(n_frames, n_coeffs, dtype=torch.float64, device=device)  # (L, T)
     proj = mat[:, :t_obs] @ mat[:, :t_obs].T  # (L, L)
-    if coeff_scale is not None:
-        s = coeff_scale.to(device=proj.device, dtype=torch.float64)
-        if s.shape != (n_coeffs,) or not (s > 0).all():
-            raise ValueError(f"coeff_scale must be ({n_coeffs},) and > 0, got {tuple(s.shape)}")
-        proj = proj * s[None, :] / s[:, None]
     return proj.to(dtype)
 
 
@@ -243,7 +234,6 @@ class GaussianDiffusion(nn.Module):
         steps: int | None = None,
         generator: torch.Generator | None = None,
         x_T: Tensor | None = None,
-        coeff_scale: Tensor | None = None,
     ) -> Tensor:
         """DDIM (eta = 0) sampling with mask completion after every step.
 
@@ -259,8 +249,6 @@ class GaussianDiffusion(nn.Module):
             generator: optional RNG for the start noise and the completion noise.
             x_T: optional (B, N, L, D) start noise (distillation feeds the same noise to
                 teacher and student).
-            coeff_scale: (L,) per-coefficient scale of the working coordinates, if any (see
-                ``history_projector``).
 
         Returns:
             (B, N, L, D) completed samples. Gradients flow unless the caller disables them.
@@ -268,9 +256,7 @@ class GaussianDiffusion(nn.Module):
         B, L, D = cond.shape
         obs = cond[:, None].expand(B, n, L, D).reshape(B * n, L, D)  # (B*N, L, D)
         x = self._noise(obs.shape, obs, generator) if x_T is None else x_T.reshape(B * n, L, D)
-        proj = history_projector(
-            L, t_obs, n_frames, dtype=obs.dtype, device=obs.device, coeff_scale=coeff_scale
-        )
+        proj = history_projector(L, t_obs, n_frames, dtype=obs.dtype, device=obs.device)
         ah = self.alpha_hat.to(obs.dtype)
         seq, prev = self.timesteps(steps)
         for t, t_prev in zip(reversed(seq), reversed(prev), strict=True):
@@ -292,7 +278,6 @@ class GaussianDiffusion(nn.Module):
         generator: torch.Generator | None = None,
         x_T: Tensor | None = None,
         complete: bool = True,
-        coeff_scale: Tensor | None = None,
     ) -> Tensor:
         """One-step sampling (SwiftDiff): ``x0 = one_step_x0(model(x_T, t*), x_T, t*)``.
 
@@ -307,7 +292,6 @@ class GaussianDiffusion(nn.Module):
             x_T: optional (B, N, L, D) start noise.
             complete: mask-complete with ``prev_t = 0`` as the anchor does (False gives the raw
                 one-step estimate, used as the distillation target/prediction).
-            coeff_scale: see :meth:`ddim_sample`.
 
         Returns:
             (B, N, L, D) samples.
@@ -318,8 +302,6 @@ class GaussianDiffusion(nn.Module):
         t_vec = torch.full((B * n,), t_star, device=obs.device, dtype=torch.long)
         x0 = self.one_step_x0(model(x, t_vec, obs, None), x, t_star)
         if complete:
-            proj = history_projector(
-                L, t_obs, n_frames, dtype=obs.dtype, device=obs.device, coeff_scale=coeff_scale
-            )
+            proj = history_projector(L, t_obs, n_frames, dtype=obs.dtype, device=obs.device)
             x0 = self._complete(x0, obs, 0, proj, generator)
         return x0.view(B, n, L, D)

@@ -185,18 +185,8 @@ class HumanMAC(DiffusionPredictor):
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
         data_scale: float = 1.0,
-        coeff_norm: bool = False,
     ) -> None:
         net = HumanMACNet(3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout)
         super().__init__(
-            net,
-            t_obs,
-            t_pred,
-            n_joints,
-            n_coeffs,
-            noise_steps,
-            ddim_steps,
-            p_uncond,
-            data_scale,
-            coeff_norm,
+            net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond, data_scale
         )

@@ -163,7 +163,6 @@ class SwiftDiff(Predictor):
         n_joints: int,
         n_coeffs: int = 20,
         data_scale: float = 1.0,
-        coeff_norm: bool = False,
         latent: int = 896,
         depth: int = 16,
         dropout: float = 0.2,
@@ -173,7 +172,7 @@ class SwiftDiff(Predictor):
         loss_mode: str = "x0",
         eps_skip: bool = False,
     ) -> None:
-        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale, coeff_norm)
+        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
         if loss_mode not in {"x0", "eps"}:
             raise ValueError(f"loss_mode must be 'x0' or 'eps', got {loss_mode!r}")
         self.net = MotionMLP(
@@ -193,16 +192,7 @@ class SwiftDiff(Predictor):
     ) -> Tensor:
         """One-step estimate at t* (differentiable); (B, L, D) -> (B, N, L, D)."""
         return self.diffusion.one_step_sample(
-            self.net,
-            cond,
-            n,
-            self.t_obs,
-            self.n_frames,
-            self.t_star,
-            generator,
-            x_T,
-            complete,
-            coeff_scale=self.coeff_scale,
+            self.net, cond, n, self.t_obs, self.n_frames, self.t_star, generator, x_T, complete
         )
 
     @torch.no_grad()

@@ -129,7 +129,6 @@ class TransFusion(DiffusionPredictor):
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
         data_scale: float = 1.0,
-        coeff_norm: bool = False,
         one_step: bool = False,
         one_step_ddim_steps: int = 50,
     ) -> None:
@@ -137,16 +136,7 @@ class TransFusion(DiffusionPredictor):
             3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout, se_reduction
         )
         super().__init__(
-            net,
-            t_obs,
-            t_pred,
-            n_joints,
-            n_coeffs,
-            noise_steps,
-            ddim_steps,
-            p_uncond,
-            data_scale,
-            coeff_norm,
+            net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond, data_scale
         )
         self.one_step = one_step
         self.t_star = self.diffusion.last_timestep(one_step_ddim_steps)
@@ -172,16 +162,7 @@ class TransFusion(DiffusionPredictor):
             (B, N, L, D) coefficients, mask-completed unless ``complete=False``.
         """
         return self.diffusion.one_step_sample(
-            self.net,
-            cond,
-            n,
-            self.t_obs,
-            self.n_frames,
-            self.t_star,
-            generator,
-            x_T,
-            complete,
-            coeff_scale=self.coeff_scale,
+            self.net, cond, n, self.t_obs, self.n_frames, self.t_star, generator, x_T, complete
         )
 
     def sample_ddim(
@@ -197,13 +178,5 @@ class TransFusion(DiffusionPredictor):
             (B, N, L, D) completed coefficients.
         """
         return self.diffusion.ddim_sample(
-            self.net,
-            cond,
-            n,
-            self.t_obs,
-            self.n_frames,
-            self.ddim_steps,
-            generator,
-            x_T,
-            coeff_scale=self.coeff_scale,
+            self.net, cond, n, self.t_obs, self.n_frames, self.ddim_steps, generator, x_T
         )
