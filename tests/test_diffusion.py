@@ -54,8 +54,32 @@ def test_ddim_timesteps(steps: int, last: int) -> None:
 
 
 def test_ddim_timesteps_rejects_bad_counts() -> None:
-    with pytest.raises(ValueError, match="ddim_steps"):
-        ddim_timesteps(1000, 0)
+    for steps in (0, 30, 1000):  # 30 would give 31 steps, 1000 a timestep of 1000
+        with pytest.raises(ValueError, match="ddim_steps must divide"):
+            ddim_timesteps(1000, steps)
+
+
+@pytest.mark.parametrize(("steps", "tol_mean", "tol_std"), [(100, 0.06, 0.13), (500, 0.05, 0.05)])
+def test_ddim_with_the_exact_score_of_gaussian_data_recovers_it(
+    steps: int, tol_mean: float, tol_std: float
+) -> None:
+    # For x0 ~ N(mu, sig^2) the optimal eps-model is analytic; DDIM with it must reproduce the
+    # data's mean and std, closer with more steps (no history: t_obs = 0, nothing completed).
+    diff = GaussianDiffusion(ddim_steps=20).double()
+    ah = diff.alpha_hat
+    mu = torch.linspace(-2, 2, L * D, dtype=torch.float64).view(L, D)
+    sig = torch.linspace(0.05, 3, L * D, dtype=torch.float64).view(L, D)
+
+    def exact(x_t, t, cond, cond_mask):
+        a = ah[t].view(-1, 1, 1)
+        return (1 - a).sqrt() * (x_t - a.sqrt() * mu) / (a * sig**2 + 1 - a)
+
+    g = torch.Generator().manual_seed(0)
+    cond = torch.zeros(1, L, D, dtype=torch.float64)
+    out = diff.ddim_sample(exact, cond, 4000, 0, T, steps=steps, generator=g)[0]  # (N, L, D)
+    # Errors in units of the data's std (sampling error of the mean: 1 / sqrt(4000) = 0.016).
+    assert ((out.mean(0) - mu) / sig).abs().max() < tol_mean
+    assert ((out.std(0) / sig) - 1).abs().max() < tol_std
 
 
 def test_complete_history_of_the_observation_reproduces_its_lowpassed_history() -> None:

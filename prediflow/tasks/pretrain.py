@@ -327,6 +327,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         metrics = evaluate_model(cfg_eval, model, dm, int(cfg.eval.n), 1, "mean")
         metrics["config"] = run_summary(cfg_eval)
         metrics["config"]["ddim_steps"] = getattr(predictor, "ddim_steps", None)
+        # distill or data: the report names SwiftDiff's two training routes apart.
+        metrics["config"]["train_mode"] = str(cfg.predictor.train.get("mode", "data"))
         metrics["wall_s"] = time.perf_counter() - start
     write_json(out_dir / "metrics.json", metrics)
     close_loggers(loggers)

@@ -62,8 +62,13 @@ def ddim_timesteps(noise_steps: int, ddim_steps: int) -> tuple[list[int], list[i
         ``(seq, prev)`` in increasing order; sampling walks them backwards. For 100 steps
         ``seq = [1, 11, ..., 991]`` and ``prev = [0, 1, 11, ..., 981]``.
     """
-    if not 1 <= ddim_steps <= noise_steps:
-        raise ValueError(f"ddim_steps must be in [1, {noise_steps}], got {ddim_steps}")
+    # The anchor's ``range(0, T, T // steps) + 1`` has exactly ``steps`` entries only when
+    # ``steps`` divides T, and its last entry is T (out of range) when ``steps == T``.
+    if not 1 <= ddim_steps < noise_steps or noise_steps % ddim_steps:
+        raise ValueError(
+            f"ddim_steps must divide noise_steps = {noise_steps} and be smaller than it "
+            f"(e.g. 20, 50, 100), got {ddim_steps}"
+        )
     seq = [t + 1 for t in range(0, noise_steps, noise_steps // ddim_steps)]
     return seq, [0, *seq[:-1]]
 
