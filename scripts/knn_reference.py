@@ -18,7 +18,6 @@ the predictors of the zoo do not see the robot either.
 from __future__ import annotations
 
 import argparse
-import platform
 
 import numpy as np
 import torch
@@ -26,6 +25,7 @@ import torch
 from prediflow.data import load_trials
 from prediflow.data.windows import fixed_windows
 from prediflow.metrics.displacement import per_window_metrics
+from prediflow.metrics.timing import device_name
 
 
 def window_features(
@@ -56,8 +56,8 @@ def main() -> None:
     f_te, y_te = window_features(test, args.t_obs, args.t_pred, 30)
     mu, sd = f_tr.mean(0), f_tr.std(0) + 1e-6
     a, b = torch.from_numpy((f_tr - mu) / sd), torch.from_numpy((f_te - mu) / sd)
-    print(f"{args.data}: {len(f_tr)} training windows, {len(f_te)} test windows (stride 30), ")
-    print(f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}")
+    print(f"{args.data}: {len(f_tr)} training windows, {len(f_te)} test windows (stride 30)")
+    print(f"machine: {device_name(torch.device('cpu'))}, torch {torch.__version__}")
     const = per_window_metrics(
         torch.zeros_like(y_te)[:, None].unflatten(-1, (-1, 3)), y_te.unflatten(-1, (-1, 3))
     )
