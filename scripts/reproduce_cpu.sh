@@ -38,5 +38,9 @@ $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=1
 $PY pretrain.py experiment=cpu predictor=swiftdiff predictor.train.mode=data \
   hydra.run.dir=$OUT/predictors/swiftdiff_direct
 
+# A nearest-neighbour reference sampler (what a calibrated sampler scores against the constant
+# pose on this data; docs/results.md).
+$PY scripts/knn_reference.py | tee $OUT/knn_reference.txt
+
 $PY -m prediflow.report $OUT --out $OUT --readme docs/results.md
 $PY -m prediflow.report $OUT --out $OUT --no-plot --readme README.md

@@ -144,7 +144,7 @@ def test_render_strip(tiny, tmp_path):
 
 
 def test_event_frames_span_the_first_segment(tiny):
-    from prediflow.data.sim.render import event_frames
+    from prediflow.viz.sim_strip import event_frames
 
     trial = next(t for t in tiny if "handover_r2h" in {t.event_names[e] for e in t.events})
     code = trial.event_names.index("handover_r2h")
