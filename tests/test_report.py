@@ -149,6 +149,9 @@ def sweep(tmp_path: Path) -> Path:
         ({"refiner": "gcn", "robot_cond": True}, "SwiftDiff + GCN Refiner (robot)"),
         ({"refiner": "none", "predictor": "humanmac"}, "HumanMAC"),
         ({"refiner": "flow", "robot_cond": True, "agg": "all"}, "SwiftDiff + PrediFlow (agg=all)"),
+        ({"refiner": "none", "train_mode": "distill"}, "SwiftDiff"),
+        ({"refiner": "none", "train_mode": "data"}, "SwiftDiff (trained on data)"),
+        ({"refiner": "none", "predictor": "transfusion", "train_mode": "data"}, "TransFusion"),
     ],
 )
 def test_run_names(config: dict, name: str) -> None:
@@ -394,3 +397,16 @@ def test_reevaluations_do_not_split_or_double_groups(tmp_path: Path) -> None:
     groups = group_runs(load_runs(tmp_path))
     assert len(groups) == 1 and groups[0].name == "SwiftDiff"
     assert groups[0].get("test/ade_median").n == 1  # one result, not two seeds
+
+
+def test_predictor_runs_without_train_mode_get_the_default_route(tmp_path: Path) -> None:
+    # Older metrics.json files (and train.py's refiner=none runs) do not record train_mode; a
+    # distilled SwiftDiff must still merge with the pretrain evaluation that does.
+    for name, extra in (("old", {}), ("new", {"train_mode": "distill"})):
+        d = tmp_path / name
+        d.mkdir()
+        cfg = {"predictor": "swiftdiff", "refiner": "none", "seed": 0, **extra}
+        (d / "metrics.json").write_text(json.dumps({"test": {"ade_best": 0.1}, "config": cfg}))
+    runs = load_runs(tmp_path)
+    assert {r.config["train_mode"] for r in runs} == {"distill"}
+    assert [g.name for g in group_runs(runs)] == ["SwiftDiff"]

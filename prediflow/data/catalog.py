@@ -57,9 +57,14 @@ def code_digest(target: str) -> str:
     path = Path(getattr(module, "__file__", "") or "")
     if not path.is_file():
         return "unknown"
-    # A reader module of this folder is hashed alone; a sub-package (the simulator) as a whole.
+    # A reader module of this folder is hashed alone; a sub-package (the simulator) as a whole,
+    # except the modules it lists in ANALYSIS_MODULES (plots, probes: they generate nothing).
     here = Path(__file__).resolve().parent
-    files = [path] if path.resolve().parent == here else sorted(path.parent.glob("*.py"))
+    if path.resolve().parent == here:
+        files = [path]
+    else:
+        skip = set(getattr(module, "ANALYSIS_MODULES", ()))
+        files = [f for f in sorted(path.parent.glob("*.py")) if f.name not in skip]
     digest = hashlib.sha1()
     for f in files:
         digest.update(f.name.encode() + f.read_bytes())

@@ -30,6 +30,8 @@ PREDICTOR_NAMES = {
     "humanmac": "HumanMAC",
     "dlow": "DLow",
 }
+# How each predictor is trained unless ``predictor.train.mode`` says otherwise.
+DEFAULT_TRAIN_MODE = {"swiftdiff": "distill"}
 # (refiner, robot_cond) -> the paper's name for the refiner.
 REFINER_NAMES = {
     ("flow", True): "PrediFlow",
@@ -134,6 +136,9 @@ def run_name(config: Mapping[str, Any]) -> str:
     """Readable row name: ``SwiftDiff``, ``SwiftDiff + PrediFlow``, ``... (agg=all)``."""
     ref = refiner_name(config)
     name = predictor_name(config) if ref is None else f"{predictor_name(config)} + {ref}"
+    # SwiftDiff is distilled by default; its student trained directly on data is another row.
+    if str(config.get("predictor")) == "swiftdiff" and config.get("train_mode") == "data":
+        name += " (trained on data)"
     # Mean aggregation is the paper's default; only the other strategy is spelled out.
     if ref is not None and str(config.get("agg", "mean")) != "mean":
         name += f" (agg={config['agg']})"
@@ -177,7 +182,13 @@ def read_run(path: Path) -> Run:
             f"{path}: missing section(s) {missing} (is the run unfinished?); "
             "use skip_unfinished=True / --skip-unfinished to ignore it"
         )
-    return Run(path=path.parent, config=dict(data["config"]), metrics=data)
+    config = dict(data["config"])
+    if str(config.get("refiner") or "none").lower() == "none":
+        # Runs written before ``train_mode`` was recorded (and train.py's refiner=none runs)
+        # used the predictor's default route.
+        predictor = str(config.get("predictor", "")).lower()
+        config.setdefault("train_mode", DEFAULT_TRAIN_MODE.get(predictor, "data"))
+    return Run(path=path.parent, config=config, metrics=data)
 
 
 def load_runs(root: str | Path, skip_unfinished: bool = False) -> list[Run]:
