@@ -20,6 +20,8 @@ from optuna.samplers._tpe.sampler import _get_observation_pairs
 from optuna.study import Study
 from optuna.trial import FrozenTrial, TrialState
 
+from prediflow.tasks.sweep import objective_keys
+
 log = logging.getLogger(__name__)
 
 
@@ -113,13 +115,12 @@ class ResumeOptunaStudy(Callback):
         complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         if not complete:
             return
-        metric = config.get("optimized_metric")
-        objectives = list(metric) if isinstance(metric, ListConfig | list | tuple) else [metric]
+        objectives = objective_keys(config.get("optimized_metric"))
         results: dict[str, Any] = {
             "name": "optuna",
             "study_name": study.study_name,
             "storage": sweeper.storage,
-            "objectives": [str(o) for o in objectives],
+            "objectives": objectives,
             "directions": _directions(sweeper),
             "n_complete": len(complete),
         }

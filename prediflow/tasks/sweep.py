@@ -20,6 +20,13 @@ def _lookup(metrics: dict[str, Any], key: str) -> float:
     return float(block[name])
 
 
+def objective_keys(metric: Any) -> list[str]:
+    """``optimized_metric`` (one key or a list of them) as a list of keys, one per objective."""
+    if isinstance(metric, ListConfig | list | tuple):
+        return [str(k) for k in metric]
+    return [str(metric)]
+
+
 def objective(cfg: DictConfig, metrics: dict[str, Any]) -> float | list[float] | None:
     """The value(s) a sweep minimises, or ``None`` when no ``optimized_metric`` is set.
 
@@ -29,6 +36,5 @@ def objective(cfg: DictConfig, metrics: dict[str, Any]) -> float | list[float] |
     key = cfg.get("optimized_metric")
     if not key:
         return None
-    if isinstance(key, ListConfig | list | tuple):
-        return [_lookup(metrics, str(k)) for k in key]
-    return _lookup(metrics, str(key))
+    values = [_lookup(metrics, k) for k in objective_keys(key)]
+    return values if isinstance(key, ListConfig | list | tuple) else values[0]
