@@ -27,6 +27,8 @@ from prediflow.data.windows import fixed_windows
 from prediflow.metrics.displacement import per_window_metrics
 from prediflow.metrics.timing import device_name
 
+CHUNK = 200
+
 
 def window_features(
     trials: list, t_obs: int, t_pred: int, stride: int
@@ -63,18 +65,18 @@ def main() -> None:
     )
     print(f"constant pose: ADE {const['ade_best'].mean():.4f}  FDE {const['fde_best'].mean():.4f}")
     print("shrink   ADE best  ADE median   FDE best  FDE median")
+    starts = range(0, len(b), CHUNK)  # test windows per distance computation
     neighbours = [
-        torch.cdist(b[c : c + 200], a).topk(args.k, largest=False).indices
-        for c in range(0, len(b), 200)
+        torch.cdist(b[c : c + CHUNK], a).topk(args.k, largest=False).indices for c in starts
     ]
     keys = ("ade_best", "ade_median", "fde_best", "fde_median")
     for s in (1.0, 0.7, 0.5, 0.3, 0.0):
         sums = dict.fromkeys(keys, 0.0)
-        for c, nn in zip(range(0, len(b), 200), neighbours, strict=True):
+        for c, nn in zip(starts, neighbours, strict=True):
             samp = y_tr[nn]  # (w, K, T_p, 3J)
             mean = samp.mean(1, keepdim=True)
             samp = mean + s * (samp - mean)
-            truth = y_te[c : c + 200]  # (w, T_p, 3J)
+            truth = y_te[c : c + CHUNK]  # (w, T_p, 3J)
             m = per_window_metrics(samp.unflatten(-1, (-1, 3)), truth.unflatten(-1, (-1, 3)))
             for k in keys:
                 sums[k] += m[k].sum().item()

@@ -120,6 +120,11 @@ def predictor_name(config: Mapping[str, Any]) -> str:
     return PREDICTOR_NAMES.get(key.lower(), key)
 
 
+def default_train_mode(config: Mapping[str, Any]) -> str:
+    """How the run's predictor is trained unless configured otherwise (``data`` or ``distill``)."""
+    return DEFAULT_TRAIN_MODE.get(str(config.get("predictor", "")).lower(), "data")
+
+
 def refiner_name(config: Mapping[str, Any]) -> str | None:
     """Paper name of the run's refiner, or None for a predictor-only run."""
     refiner = config.get("refiner") or "none"
@@ -136,9 +141,10 @@ def run_name(config: Mapping[str, Any]) -> str:
     """Readable row name: ``SwiftDiff``, ``SwiftDiff + PrediFlow``, ``... (agg=all)``."""
     ref = refiner_name(config)
     name = predictor_name(config) if ref is None else f"{predictor_name(config)} + {ref}"
-    # SwiftDiff is distilled by default; its student trained directly on data is another row.
-    if str(config.get("predictor")) == "swiftdiff" and config.get("train_mode") == "data":
-        name += " (trained on data)"
+    # A predictor trained another way than its default (SwiftDiff on data) is another row.
+    mode = config.get("train_mode")
+    if mode is not None and mode != default_train_mode(config):
+        name += f" (trained on {mode})"
     # Mean aggregation is the paper's default; only the other strategy is spelled out.
     if ref is not None and str(config.get("agg", "mean")) != "mean":
         name += f" (agg={config['agg']})"
@@ -186,8 +192,7 @@ def read_run(path: Path) -> Run:
     if str(config.get("refiner") or "none").lower() == "none":
         # Runs written before ``train_mode`` was recorded (and train.py's refiner=none runs)
         # used the predictor's default route.
-        predictor = str(config.get("predictor", "")).lower()
-        config.setdefault("train_mode", DEFAULT_TRAIN_MODE.get(predictor, "data"))
+        config.setdefault("train_mode", default_train_mode(config))
     return Run(path=path.parent, config=config, metrics=data)
 
 

@@ -1,7 +1,7 @@
 """Pick and draw the frames of one interaction: ``python -m prediflow.viz.sim_strip``.
 
-Kept outside ``prediflow/data/sim/``: the data cache key hashes that package's source, so a
-change to a plotting helper there would look like a new simulator.
+The command-line front end of :func:`prediflow.data.sim.render.render_strip` (it loads a dataset
+config, which the simulator package itself never does).
 """
 
 from __future__ import annotations
