@@ -22,7 +22,7 @@ def dm(tmp_path_factory, cache_dir):
 def test_load_trials_by_name_matches_the_datamodule(dm, cache_dir) -> None:
     trials = load_trials("hrc_sim_tiny", cache_dir=str(cache_dir / "data"))
     expected = {t.trial_id for s in ("train", "val", "test") for t in dm.trials[s]}
-    assert {t.trial_id for t in trials} == expected and len(trials) == 6
+    assert {t.trial_id for t in trials} == expected and len(trials) == 10
     by_id = {t.trial_id: t for t in trials}
     for t in dm.trials["test"]:
         assert np.array_equal(by_id[t.trial_id].human, t.human)
@@ -80,6 +80,6 @@ def test_describe_reports_splits_and_probe(dm) -> None:
     from prediflow.data.describe import describe
 
     stats = describe(dm, with_checks=True)
-    assert stats["splits"]["train"]["trials"] == 4
+    assert stats["splits"]["train"]["trials"] == 8
     assert 0.0 <= stats["splits"]["test"]["multimodal"]["share_unique_future"] <= 1.0
     assert "probe" in stats and "validation" in stats

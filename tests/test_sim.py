@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from prediflow.data import load_trials
 from prediflow.data.sim import simulate_study
 from prediflow.data.sim.probe import interaction_probe
 from prediflow.data.sim.skeleton import JOINT_NAMES
@@ -123,13 +124,14 @@ def test_save_load_round_trip(tiny, tmp_path):
 
 
 def test_robot_past_helps_predict_human_future():
-    """The probe on a tiny study large enough to fit a ridge on (10 trials of 60 s, split
+    """The probe on data=hrc_sim_tiny, sized to fit a ridge on (10 trials of 60 s, split
     8/1/1, 3 people: 1.1-1.5 s to generate, ~230 held-out windows). Measured with ridge 1 on
     seeds 0..9: overall held-out gain 2.7-6.2 % (seed 0: 3.7 %), robot-to-human handover
-    windows 10.4-17.3 % (seed 0: 10.4 %). On the 6-trial fixture the overall gain ranged from
+    windows 10.4-17.3 % (seed 0: 10.4 %). With the earlier 6-trial tiny the overall gain was
     -1.0 to 4.8 %: with 4 training trials the robot features mostly add variance. The full
     study's margins are reported in docs/hrc_sim.md."""
-    study = simulate_study(n_trials=10, split=(8, 1, 1), trial_seconds=60.0, n_subjects=3, seed=0)
+    study = load_trials("hrc_sim_tiny", cache_dir=None)  # the data=hrc_sim_tiny variant
+    assert len(study) == 10 and sum(t.split == "train" for t in study) == 8
     r = interaction_probe(study, ridge=1.0)["heldout"]
     assert r["gain"] > 0.02  # the robot's past improves the prediction of the human's future
     assert r["ade_robot"] < r["ade_human"]

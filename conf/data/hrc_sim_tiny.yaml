@@ -1,12 +1,13 @@
-# A few short simulated trials, for tests and smoke runs (seconds to generate).
+# A few short simulated trials, for tests and smoke runs (~1.5 s to generate).
 defaults:
   - hrc_sim
   - _self_
 name: hrc_sim_tiny
 source:
-  n_trials: 6
-  trial_seconds: 40.0
-  split: [4, 1, 1]
+  # Large enough for the interaction probe's overall margin (tests/test_sim.py), still ~1.5 s.
+  n_trials: 10
+  trial_seconds: 60.0
+  split: [8, 1, 1]
   n_subjects: 3
 samples_per_epoch: 256
 batch_size: 32
