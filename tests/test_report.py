@@ -251,6 +251,26 @@ def test_comparison_and_aggregation_tables(sweep: Path) -> None:
     assert agg.columns[-1].header == "APD (m)"
 
 
+@pytest.mark.parametrize("factor", [0.0, 1.0])
+def test_shrink_row_is_dropped_when_it_repeats_another_row(tmp_path: Path, factor: float) -> None:
+    """Shrinking by 0 is the sample mean and by 1 the predictor itself: no separate row."""
+    write_run(
+        tmp_path,
+        "0",
+        CFG,
+        bmw(PREDIFLOW),
+        baselines={
+            "predictor": bmw(SWIFTDIFF),
+            "sample_mean": bmw(((0.3,) * 3,) * 4),
+            "shrink": bmw(((0.3,) * 3,) * 4, shrink_factor=factor),
+        },
+    )
+    comp = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)))}["comparison"]
+    labels = [r.label for r in comp.rows]
+    assert "SwiftDiff sample mean" in labels
+    assert not any("shrunk" in label for label in labels)
+
+
 def test_events_and_horizon_tables(sweep: Path) -> None:
     items = {i.key: i for i in build_tables(group_runs(load_runs(sweep)))}
     ev = items["events"]

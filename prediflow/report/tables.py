@@ -339,6 +339,8 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
                 done.add(pred)
                 factor = get("shrink_factor")
                 if factor is not None:
+                    if factor.mean in (0.0, 1.0):
+                        continue  # the sample mean's row (0) or the predictor's own row (1)
                     label += f" (factor {factor.mean:.2f})"
                 base_rows.append(Row(f"{name} {label}", [Cell((None,)), *_bmw_cells(get)]))
     for i, r in enumerate(base_rows):
