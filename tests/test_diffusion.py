@@ -59,20 +59,28 @@ def test_ddim_timesteps_rejects_bad_counts() -> None:
             ddim_timesteps(1000, steps)
 
 
-@pytest.mark.parametrize(("steps", "tol_mean", "tol_std"), [(100, 0.06, 0.13), (500, 0.05, 0.05)])
+@pytest.mark.parametrize(
+    ("steps", "tol_mean", "tol_std", "prediction"),
+    [(100, 0.06, 0.13, "eps"), (500, 0.05, 0.05, "eps"), (100, 0.06, 0.13, "v")],
+)
 def test_ddim_with_the_exact_score_of_gaussian_data_recovers_it(
-    steps: int, tol_mean: float, tol_std: float
+    steps: int, tol_mean: float, tol_std: float, prediction: str
 ) -> None:
-    # For x0 ~ N(mu, sig^2) the optimal eps-model is analytic; DDIM with it must reproduce the
-    # data's mean and std, closer with more steps (no history: t_obs = 0, nothing completed).
-    diff = GaussianDiffusion(ddim_steps=20).double()
+    # For x0 ~ N(mu, sig^2) the optimal eps-model (and so the optimal v-model) is analytic; DDIM
+    # with it must reproduce the data's mean and std, closer with more steps (no history:
+    # t_obs = 0, nothing completed).
+    diff = GaussianDiffusion(ddim_steps=20, prediction=prediction).double()
     ah = diff.alpha_hat
     mu = torch.linspace(-2, 2, L * D, dtype=torch.float64).view(L, D)
     sig = torch.linspace(0.05, 3, L * D, dtype=torch.float64).view(L, D)
 
     def exact(x_t, t, cond, cond_mask):
         a = ah[t].view(-1, 1, 1)
-        return (1 - a).sqrt() * (x_t - a.sqrt() * mu) / (a * sig**2 + 1 - a)
+        eps = (1 - a).sqrt() * (x_t - a.sqrt() * mu) / (a * sig**2 + 1 - a)
+        if prediction == "eps":
+            return eps
+        x0 = (x_t - (1 - a).sqrt() * eps) / a.sqrt()
+        return a.sqrt() * eps - (1 - a).sqrt() * x0  # v (Salimans & Ho 2022)
 
     g = torch.Generator().manual_seed(0)
     cond = torch.zeros(1, L, D, dtype=torch.float64)
@@ -80,6 +88,28 @@ def test_ddim_with_the_exact_score_of_gaussian_data_recovers_it(
     # Errors in units of the data's std (sampling error of the mean: 1 / sqrt(4000) = 0.016).
     assert ((out.mean(0) - mu) / sig).abs().max() < tol_mean
     assert ((out.std(0) / sig) - 1).abs().max() < tol_std
+
+
+@pytest.mark.parametrize("prediction", ["eps", "v"])
+def test_x0_eps_inverts_the_training_target(prediction: str) -> None:
+    # A network that outputs its target exactly implies the true (x0, eps) at every t.
+    diff = GaussianDiffusion(prediction=prediction).double()
+    g = torch.Generator().manual_seed(3)
+    x0, noise = _cond(), torch.randn(3, L, D, dtype=torch.float64, generator=g)
+    t = torch.tensor([1, 500, 991])
+    x_t = diff.q_sample(x0, t, noise)
+    x0_hat, eps_hat = diff.x0_eps(diff.target(x0, t, noise), x_t, t)
+    torch.testing.assert_close(x0_hat, x0)
+    torch.testing.assert_close(eps_hat, noise)
+
+
+def test_v_target_is_the_velocity_and_unknown_predictions_are_rejected() -> None:
+    diff = GaussianDiffusion(prediction="v").double()
+    x0, noise = _cond(), torch.randn(3, L, D, dtype=torch.float64)
+    a = diff.alpha_hat[500]
+    torch.testing.assert_close(diff.target(x0, 500, noise), a.sqrt() * noise - (1 - a).sqrt() * x0)
+    with pytest.raises(ValueError, match="prediction must be one of"):
+        GaussianDiffusion(prediction="x0")
 
 
 def test_complete_history_of_the_observation_reproduces_its_lowpassed_history() -> None:
@@ -120,7 +150,7 @@ def test_q_sample_and_one_step_x0_are_inverse() -> None:
     torch.testing.assert_close(diff.one_step_x0(noise[2:], x_t[2:], 981), x0[2:])
 
 
-def test_eps_loss_drops_the_condition_per_sample() -> None:
+def test_denoising_loss_drops_the_condition_per_sample() -> None:
     diff = GaussianDiffusion()
     seen: list[torch.Tensor] = []
 
@@ -131,11 +161,11 @@ def test_eps_loss_drops_the_condition_per_sample() -> None:
 
     x0 = torch.randn(512, L, D)
     g = torch.Generator().manual_seed(0)
-    loss = diff.eps_loss(model, x0, x0, p_uncond=0.2, generator=g)
+    loss = diff.denoising_loss(model, x0, x0, p_uncond=0.2, generator=g)
     assert loss.item() == pytest.approx(1.0, abs=0.05)  # E[eps^2] with a zero model
     keep = seen[0].float().mean().item()
     assert 0.7 < keep < 0.9  # about 80 % of the rows keep their condition
-    diff.eps_loss(model, x0, x0, p_uncond=0.0, generator=g)
+    diff.denoising_loss(model, x0, x0, p_uncond=0.0, generator=g)
     assert seen[-1].all()
 
 

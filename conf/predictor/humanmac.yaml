@@ -14,6 +14,8 @@ net:
   noise_steps: 1000
   ddim_steps: ${size.humanmac.ddim_steps}
   p_uncond: 0.2
+  # eps (the anchors) or v (velocity, Salimans & Ho 2022); see prediflow/models/predictors/diffusion.py
+  prediction: ${size.humanmac.prediction}
 train:
   mode: data
   max_epochs: ${size.humanmac.max_epochs}

@@ -175,14 +175,16 @@ class DiffusionPredictor(Predictor):
     """A predictor made of an ε-model and :class:`GaussianDiffusion` (TransFusion, HumanMAC).
 
     ``sample`` is DDIM with mask completion (``ddim_steps`` steps, no gradients); ``loss`` is the
-    epsilon loss on ``x0 = to_dct(x_full)`` with per-sample condition dropout ``p_uncond``.
+    denoising loss (on the noise or the velocity, as ``prediction`` says) on
+    ``x0 = to_dct(x_full)`` with per-sample condition dropout ``p_uncond``.
 
     Args:
-        net: ε-model ``net(x_t, t, cond, cond_mask) -> eps`` (B, L, D).
+        net: ``net(x_t, t, cond, cond_mask) -> eps or v`` (B, L, D).
         t_obs, t_pred, n_joints, n_coeffs: see :class:`Predictor`.
         noise_steps: diffusion steps of the schedule.
         ddim_steps: DDIM steps used by ``sample``.
         p_uncond: condition-dropout probability during training.
+        prediction: ``"eps"`` (the anchors) or ``"v"``; see ``diffusion`` module docstring.
     """
 
     def __init__(
@@ -196,10 +198,11 @@ class DiffusionPredictor(Predictor):
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
         data_scale: float = 1.0,
+        prediction: str = "eps",
     ) -> None:
         super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
         self.net = net
-        self.diffusion = GaussianDiffusion(noise_steps, ddim_steps)
+        self.diffusion = GaussianDiffusion(noise_steps, ddim_steps, prediction)
         self.ddim_steps = ddim_steps
         self.p_uncond = p_uncond
 
@@ -211,9 +214,9 @@ class DiffusionPredictor(Predictor):
         )
 
     def loss(self, x_full: Tensor, generator: torch.Generator | None = None) -> Tensor:
-        """Epsilon loss on the full-window DCT; see :meth:`Predictor.loss`."""
+        """Denoising loss on the full-window DCT; see :meth:`Predictor.loss`."""
         x0, cond = self.split_window(x_full)
-        return self.diffusion.eps_loss(self.net, x0, cond, self.p_uncond, generator)
+        return self.diffusion.denoising_loss(self.net, x0, cond, self.p_uncond, generator)
 
 
 class FrozenPredictor(nn.Module):

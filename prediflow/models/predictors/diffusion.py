@@ -5,8 +5,19 @@ Schedule (Nichol & Dhariwal 2021, Eq. 17): ``f(t) = cos(((t / T) + s) / (1 + s) 
 and ``alpha_hat = cumprod(1 - beta)`` with ``s = 0.008`` and ``T = 1000`` (ANCHORS.md §0.4;
 ``alpha_hat[0] = 0.999959``, ``alpha_hat[981] = 7.87e-4``).
 
-Forward process: ``x_t = sqrt(ah_t) x_0 + sqrt(1 - ah_t) eps`` (Ho et al. 2020, Eq. 4), trained by
-epsilon prediction with timesteps uniform in ``[1, T - 1]``.
+Forward process: ``x_t = sqrt(ah_t) x_0 + sqrt(1 - ah_t) eps`` (Ho et al. 2020, Eq. 4), trained
+with timesteps uniform in ``[1, T - 1]``. The network predicts either
+
+* ``"eps"`` (the anchors): the noise, so ``x_0 = (x_t - sqrt(1 - ah_t) eps) / sqrt(ah_t)``; the
+  loss weighs an error in ``x_0`` by the signal-to-noise ratio ``ah / (1 - ah)``, which is
+  ~0.008 at the first step of 20-step DDIM (t = 951), so the high-noise steps that set a
+  sample's overall motion are learned last; or
+* ``"v"`` (Salimans & Ho 2022, §4): ``v = sqrt(ah_t) eps - sqrt(1 - ah_t) x_0``, so
+  ``x_0 = sqrt(ah_t) x_t - sqrt(1 - ah_t) v`` and ``eps = sqrt(1 - ah_t) x_t + sqrt(ah_t) v``;
+  the loss weighs the ``x_0`` error by ``1 + SNR``, never below 1.
+
+Either way the sampler works from the implied ``(x_0, eps)`` pair, so DDIM and mask completion
+are the same code.
 
 DDIM (Song et al. 2021, Eq. 12, eta = 0) runs on the anchor's sub-sequence
 ``range(0, T, T // steps) + 1`` with the previous-step sequence shifted by a leading 0, e.g.
@@ -15,9 +26,9 @@ DCT of the padded observation is noised to the previous step's level, both are t
 domain with the truncated inverse DCT, history frames come from the noised observation and future
 frames from the sample, and the mix is transformed back (``complete_history``).
 
-ε-model interface used throughout: ``model(x_t (B, L, D), t (B,) long, cond (B, L, D) | None,
-cond_mask (B,) bool | None) -> eps (B, L, D)``; ``cond_mask[b] = False`` means "no condition for
-sample b" (the model behaves as if ``cond`` were None for that row).
+Model interface used throughout: ``model(x_t (B, L, D), t (B,) long, cond (B, L, D) | None,
+cond_mask (B,) bool | None) -> eps or v (B, L, D)``; ``cond_mask[b] = False`` means "no
+condition for sample b" (the model behaves as if ``cond`` were None for that row).
 """
 
 from __future__ import annotations
@@ -32,6 +43,7 @@ from torch import Tensor, nn
 from prediflow.ops.dct import dct_matrix
 
 EpsModel = Callable[[Tensor, Tensor, Tensor | None, Tensor | None], Tensor]
+PREDICTIONS = ("eps", "v")
 
 
 def cosine_alpha_hat(noise_steps: int = 1000, s: float = 0.008, max_beta: float = 0.999) -> Tensor:
@@ -126,12 +138,18 @@ class GaussianDiffusion(nn.Module):
     Args:
         noise_steps: T, the number of diffusion steps (1000).
         ddim_steps: default number of DDIM steps for ``ddim_sample`` (100).
+        prediction: what the network outputs, ``"eps"`` or ``"v"`` (see the module docstring).
     """
 
-    def __init__(self, noise_steps: int = 1000, ddim_steps: int = 100) -> None:
+    def __init__(
+        self, noise_steps: int = 1000, ddim_steps: int = 100, prediction: str = "eps"
+    ) -> None:
         super().__init__()
+        if prediction not in PREDICTIONS:
+            raise ValueError(f"prediction must be one of {PREDICTIONS}, got {prediction!r}")
         self.noise_steps = noise_steps
         self.ddim_steps = ddim_steps
+        self.prediction = prediction
         ddim_timesteps(noise_steps, ddim_steps)  # validate early
         self.register_buffer("alpha_hat", cosine_alpha_hat(noise_steps).float(), persistent=False)
 
@@ -173,6 +191,30 @@ class GaussianDiffusion(nn.Module):
         ah = self._ah(t, x_t)
         return (x_t - (1 - ah).sqrt() * eps) / ah.sqrt()
 
+    def x0_eps(self, out: Tensor, x_t: Tensor, t: Tensor | int) -> tuple[Tensor, Tensor]:
+        """The ``(x_0, eps)`` estimates implied by the network output ``out`` at ``(x_t, t)``.
+
+        Args:
+            out: (B, ...) network output (noise for ``"eps"``, velocity for ``"v"``).
+            x_t: (B, ...) noisy input.
+            t: (B,) long timesteps or one int.
+
+        Returns:
+            ``(x0, eps)``, each shaped like ``x_t``.
+        """
+        if self.prediction == "eps":
+            return self.one_step_x0(out, x_t, t), out
+        ah = self._ah(t, x_t)
+        a, b = ah.sqrt(), (1 - ah).sqrt()
+        return a * x_t - b * out, b * x_t + a * out
+
+    def target(self, x0: Tensor, t: Tensor | int, noise: Tensor) -> Tensor:
+        """The network's regression target for ``x_t = q_sample(x0, t, noise)``."""
+        if self.prediction == "eps":
+            return noise
+        ah = self._ah(t, x0)
+        return ah.sqrt() * noise - (1 - ah).sqrt() * x0
+
     def sample_timesteps(
         self, n: int, device: torch.device, generator: torch.Generator | None = None
     ) -> Tensor:
@@ -183,7 +225,7 @@ class GaussianDiffusion(nn.Module):
         """
         return torch.randint(1, self.noise_steps, (n,), device=device, generator=generator)
 
-    def eps_loss(
+    def denoising_loss(
         self,
         model: EpsModel,
         x0: Tensor,
@@ -191,28 +233,28 @@ class GaussianDiffusion(nn.Module):
         p_uncond: float = 0.2,
         generator: torch.Generator | None = None,
     ) -> Tensor:
-        """Epsilon-prediction MSE with condition dropout.
+        """MSE on the network's target (noise or velocity) with condition dropout.
 
         The condition is dropped with probability ``p_uncond`` **per sample** (through
         ``cond_mask``); the anchors drop it for the whole batch at once (``mod_train = 0.8``,
         ANCHORS.md §0.6). Per-sample dropout has the same expectation with lower variance.
 
         Args:
-            model: ε-model (see the module docstring).
+            model: the network (see the module docstring).
             x0: (B, L, D) clean DCT coefficients of the full window.
             cond: (B, L, D) DCT of the padded observation.
             p_uncond: probability of dropping the condition of a sample.
             generator: optional RNG for timesteps, noise and dropout.
 
         Returns:
-            Scalar mean squared error on the noise.
+            Scalar mean squared error on the target (:meth:`target`).
         """
         B = x0.shape[0]
         t = self.sample_timesteps(B, x0.device, generator)  # (B,)
         noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
         x_t = self.q_sample(x0, t, noise)
         keep = torch.rand(B, generator=generator, device=x0.device) >= p_uncond  # (B,)
-        return F.mse_loss(model(x_t, t, cond, keep), noise)
+        return F.mse_loss(model(x_t, t, cond, keep), self.target(x0, t, noise))
 
     def _noise(self, shape: torch.Size, like: Tensor, generator: torch.Generator | None) -> Tensor:
         return torch.randn(shape, generator=generator, device=like.device, dtype=like.dtype)
@@ -245,7 +287,7 @@ class GaussianDiffusion(nn.Module):
         The condition doubles as the known signal of mask completion (``mod_test = 1``).
 
         Args:
-            model: ε-model.
+            model: the network (noise or velocity, as ``prediction`` says).
             cond: (B, L, D) DCT of the padded observation.
             n: N samples per observation.
             t_obs: T_o history frames.
@@ -266,8 +308,7 @@ class GaussianDiffusion(nn.Module):
         seq, prev = self.timesteps(steps)
         for t, t_prev in zip(reversed(seq), reversed(prev), strict=True):
             t_vec = torch.full((B * n,), t, device=obs.device, dtype=torch.long)
-            eps = model(x, t_vec, obs, None)
-            x0 = self.one_step_x0(eps, x, t)
+            x0, eps = self.x0_eps(model(x, t_vec, obs, None), x, t)
             x = ah[t_prev].sqrt() * x0 + (1 - ah[t_prev]).sqrt() * eps  # Song et al. Eq. 12
             x = self._complete(x, obs, t_prev, proj, generator)
         return x.view(B, n, L, D)
@@ -284,10 +325,12 @@ class GaussianDiffusion(nn.Module):
         x_T: Tensor | None = None,
         complete: bool = True,
     ) -> Tensor:
-        """One-step sampling (SwiftDiff): ``x0 = one_step_x0(model(x_T, t*), x_T, t*)``.
+        """One-step sampling (SwiftDiff): the ``x0`` implied by ``model(x_T, t*)`` at t*.
+
+        With ``prediction="eps"`` this is ``one_step_x0(model(x_T, t*), x_T, t*)``.
 
         Args:
-            model: ε-model (SwiftDiff's MLP ignores ``t``).
+            model: the network (SwiftDiff's MLP ignores ``t``).
             cond: (B, L, D) DCT of the padded observation.
             n: N samples per observation.
             t_obs: T_o history frames.
@@ -305,7 +348,7 @@ class GaussianDiffusion(nn.Module):
         obs = cond[:, None].expand(B, n, L, D).reshape(B * n, L, D)  # (B*N, L, D)
         x = self._noise(obs.shape, obs, generator) if x_T is None else x_T.reshape(B * n, L, D)
         t_vec = torch.full((B * n,), t_star, device=obs.device, dtype=torch.long)
-        x0 = self.one_step_x0(model(x, t_vec, obs, None), x, t_star)
+        x0, _ = self.x0_eps(model(x, t_vec, obs, None), x, t_star)
         if complete:
             proj = history_projector(L, t_obs, n_frames, dtype=obs.dtype, device=obs.device)
             x0 = self._complete(x0, obs, 0, proj, generator)

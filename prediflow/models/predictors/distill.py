@@ -14,8 +14,9 @@ from the inference code and the paper's description:
 One-step estimates are compared *before* mask completion (``complete=False``): completion is a
 fixed linear map of the sample plus fresh noise, so comparing raw estimates removes that noise
 from the loss; the student then also learns to reproduce the history. Because the estimate is
-``(x_T - sqrt(1 - ah*) eps) / sqrt(ah*)``, the loss on x0 is the eps loss scaled by
-``1 / ah* ~ 1270`` at t* = 981; choose the learning rate accordingly.
+``(x_T - sqrt(1 - ah*) eps) / sqrt(ah*)`` for an ε-network, the loss on x0 is the eps loss
+scaled by ``1 / ah* ~ 1270`` at t* = 981; choose the learning rate accordingly (a v-network's
+one-step teacher, ``x0 = sqrt(ah*) x_T - sqrt(1 - ah*) v``, has no such factor).
 
 Models are duck-typed: a one-step model has ``sample_one_step(cond, n, generator, x_T, complete)``
 (:class:`TransFusion`, :class:`SwiftDiff`), a multi-step teacher has
@@ -102,8 +103,9 @@ def direct_loss(
 
     * ``"x0"``: regress the one-step estimate from pure noise ``x_T`` onto the data,
       ``|| one_step(x_T, cond) - x0 ||^2``;
-    * ``"eps"``: the epsilon loss at the single timestep t*, ``|| eps(x_t*, cond) - eps ||^2``
-      with ``x_t* = q_sample(x0, t*, eps)``.
+    * ``"eps"``: the denoising loss at the single timestep t*,
+      ``|| net(x_t*, cond) - target ||^2`` with ``x_t* = q_sample(x0, t*, eps)`` and the
+      target the noise (or the velocity of a ``prediction="v"`` model).
 
     Both converge to (a function of) the conditional mean ``E[x0 | cond]``: one-step regression
     cannot represent the multimodal distribution the distilled teacher maps ``x_T`` to, so
@@ -126,7 +128,7 @@ def direct_loss(
         noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
         x_t = model.diffusion.q_sample(x0, model.t_star, noise)
         t = torch.full((x0.shape[0],), model.t_star, device=x0.device, dtype=torch.long)
-        return F.mse_loss(model.net(x_t, t, cond, None), noise)
+        return F.mse_loss(model.net(x_t, t, cond, None), model.diffusion.target(x0, t, noise))
     raise ValueError(f"mode must be 'x0' or 'eps', got {mode!r}")
 
 

@@ -168,6 +168,7 @@ class HumanMAC(DiffusionPredictor):
         noise_steps: diffusion steps (1000).
         ddim_steps: DDIM steps of ``sample`` (100).
         p_uncond: per-sample condition dropout in training (0.2 = 1 - mod_train).
+        prediction: ``"eps"`` (the anchors) or ``"v"`` (see ``diffusion``).
     """
 
     def __init__(
@@ -185,8 +186,18 @@ class HumanMAC(DiffusionPredictor):
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
         data_scale: float = 1.0,
+        prediction: str = "eps",
     ) -> None:
         net = HumanMACNet(3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout)
         super().__init__(
-            net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond, data_scale
+            net,
+            t_obs,
+            t_pred,
+            n_joints,
+            n_coeffs,
+            noise_steps,
+            ddim_steps,
+            p_uncond,
+            data_scale,
+            prediction,
         )

@@ -109,6 +109,7 @@ class TransFusion(DiffusionPredictor):
         noise_steps: diffusion steps (1000).
         ddim_steps: DDIM steps of ``sample`` (100).
         p_uncond: per-sample condition dropout in training (0.2 = 1 - mod_train).
+        prediction: ``"eps"`` (the anchors) or ``"v"`` (see ``diffusion``).
         one_step: sample with the one-step formula instead of DDIM.
         one_step_ddim_steps: DDIM schedule whose last timestep is the one-step t*.
     """
@@ -129,6 +130,7 @@ class TransFusion(DiffusionPredictor):
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
         data_scale: float = 1.0,
+        prediction: str = "eps",
         one_step: bool = False,
         one_step_ddim_steps: int = 50,
     ) -> None:
@@ -136,7 +138,16 @@ class TransFusion(DiffusionPredictor):
             3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout, se_reduction
         )
         super().__init__(
-            net, t_obs, t_pred, n_joints, n_coeffs, noise_steps, ddim_steps, p_uncond, data_scale
+            net,
+            t_obs,
+            t_pred,
+            n_joints,
+            n_coeffs,
+            noise_steps,
+            ddim_steps,
+            p_uncond,
+            data_scale,
+            prediction,
         )
         self.one_step = one_step
         self.t_star = self.diffusion.last_timestep(one_step_ddim_steps)
