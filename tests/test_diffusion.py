@@ -103,6 +103,27 @@ def test_x0_eps_inverts_the_training_target(prediction: str) -> None:
     torch.testing.assert_close(eps_hat, noise)
 
 
+@pytest.mark.parametrize("prediction", ["eps", "v"])
+def test_x0_error_of_the_exact_model_is_the_posterior_variance(prediction: str) -> None:
+    # For x0 ~ N(0, sig^2) the best estimate from x_t has error variance
+    # sig^2 (1 - a) / (a sig^2 + 1 - a) (Gaussian posterior), whatever the parameterisation.
+    diff = GaussianDiffusion(prediction=prediction).double()
+    sig = 2.0
+
+    def exact(x_t, t, cond, cond_mask):
+        a = diff.alpha_hat[t].view(-1, 1, 1)
+        x0 = a.sqrt() * sig**2 * x_t / (a * sig**2 + 1 - a)
+        eps = (x_t - a.sqrt() * x0) / (1 - a).sqrt()
+        return eps if prediction == "eps" else a.sqrt() * eps - (1 - a).sqrt() * x0
+
+    g = torch.Generator().manual_seed(4)
+    x0 = sig * torch.randn(4000, L, D, dtype=torch.float64, generator=g)
+    for t in (100, 951):
+        a = diff.alpha_hat[t].item()
+        expected = sig**2 * (1 - a) / (a * sig**2 + 1 - a)
+        assert diff.x0_error(exact, x0, None, t, g) == pytest.approx(expected, rel=0.02)
+
+
 def test_v_target_is_the_velocity_and_unknown_predictions_are_rejected() -> None:
     diff = GaussianDiffusion(prediction="v").double()
     x0, noise = _cond(), torch.randn(3, L, D, dtype=torch.float64)

@@ -256,6 +256,37 @@ class GaussianDiffusion(nn.Module):
         keep = torch.rand(B, generator=generator, device=x0.device) >= p_uncond  # (B,)
         return F.mse_loss(model(x_t, t, cond, keep), self.target(x0, t, noise))
 
+    @torch.no_grad()
+    def x0_error(
+        self,
+        model: EpsModel,
+        x0: Tensor,
+        cond: Tensor | None,
+        t: int,
+        generator: torch.Generator | None = None,
+    ) -> float:
+        """Mean squared error of the network's clean-data estimate at noise level ``t``.
+
+        A diagnostic of what a trained model has learnt per noise level: the DDIM steps at
+        large ``t`` decide a sample's overall motion, and an ε-network learns them last (see
+        the module docstring). Compare against ``x0.pow(2).mean()`` (predicting 0).
+
+        Args:
+            model: the network.
+            x0: (B, L, D) clean coefficients.
+            cond: (B, L, D) condition, or None to drop it for every sample.
+            t: the timestep, in ``[0, T - 1]``.
+            generator: optional RNG for the noise.
+
+        Returns:
+            ``mean((x0_hat - x0)^2)`` over all entries.
+        """
+        noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
+        x_t = self.q_sample(x0, t, noise)
+        t_vec = torch.full((x0.shape[0],), t, device=x0.device, dtype=torch.long)
+        x0_hat, _ = self.x0_eps(model(x_t, t_vec, cond, None), x_t, t)
+        return F.mse_loss(x0_hat, x0).item()
+
     def _noise(self, shape: torch.Size, like: Tensor, generator: torch.Generator | None) -> Tensor:
         return torch.randn(shape, generator=generator, device=like.device, dtype=like.dtype)
 
