@@ -31,9 +31,36 @@ def test_pretrain_fast_dev_run(predictor: str, tmp_path, cache_dir) -> None:
 def test_pretrain_writes_metrics_schema(tmp_path, cache_dir) -> None:
     from prediflow.tasks.pretrain import run
 
-    cfg = compose_cfg("pretrain", [*tiny_overrides(tmp_path, cache_dir), "predictor=transfusion"])
+    cfg = compose_cfg(
+        "pretrain",
+        [
+            *tiny_overrides(tmp_path, cache_dir),
+            "predictor=transfusion",
+            "size.transfusion.prediction=v",
+        ],
+    )
     run(cfg)
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["config"]["refiner"] == "none" and m["config"]["predictor"] == "transfusion"
+    assert m["config"]["prediction"] == "v"
     assert {"predictor_s", "device"} <= set(m["timing"])
     assert m["test"]["ade_best"] <= m["test"]["ade_median"] <= m["test"]["ade_worst"]
+
+
+def test_diffusion_prediction_of_each_training_route() -> None:
+    from prediflow.tasks.pretrain import diffusion_prediction
+
+    for name in ("transfusion", "swiftdiff", "dlow"):
+        for prediction in ("eps", "v"):
+            pcfg = compose_cfg(
+                "pretrain",
+                [
+                    f"predictor={name}",
+                    "size=tiny",
+                    f"size.transfusion.prediction={prediction}",
+                ],
+            ).predictor
+            # SwiftDiff distilled learns from its TransFusion teacher; DLow is no diffusion model.
+            assert diffusion_prediction(pcfg) == (None if name == "dlow" else prediction)
+    direct = compose_cfg("pretrain", ["predictor=swiftdiff", "predictor.train.mode=data"])
+    assert diffusion_prediction(direct.predictor) is None

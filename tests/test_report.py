@@ -271,6 +271,21 @@ def test_shrink_row_is_dropped_when_it_repeats_another_row(tmp_path: Path, facto
     assert not any("shrunk" in label for label in labels)
 
 
+def test_v_prediction_rows_are_named_and_old_runs_count_as_eps(tmp_path: Path) -> None:
+    pred = {**CFG, "refiner": "none", "predictor": "transfusion", "train_mode": "data"}
+    old = {k: v for k, v in pred.items() if k != "train_mode"}  # written before either key
+    write_run(tmp_path, "old", old, bmw(((0.2,) * 3,) * 4))
+    write_run(tmp_path, "eps", {**pred, "prediction": "eps", "seed": 1}, bmw(((0.4,) * 3,) * 4))
+    write_run(tmp_path, "v", {**pred, "prediction": "v"}, bmw(((0.1,) * 3,) * 4))
+    groups = {g.name: g for g in group_runs(load_runs(tmp_path))}
+    assert sorted(groups) == ["TransFusion", "TransFusion (v-prediction)"]
+    # The old file and the eps run are one config (two seeds): mean of 0.2 and 0.4.
+    assert groups["TransFusion"].get("test/ade_best").mean == pytest.approx(0.3)
+    distilled = {**pred, "predictor": "swiftdiff", "train_mode": "distill", "prediction": "v"}
+    assert run_name(distilled) == "SwiftDiff (v-prediction)"
+    assert run_name({**pred, "predictor": "swiftdiff"}) == "SwiftDiff (trained on data)"
+
+
 def test_events_and_horizon_tables(sweep: Path) -> None:
     items = {i.key: i for i in build_tables(group_runs(load_runs(sweep)))}
     ev = items["events"]

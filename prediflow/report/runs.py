@@ -32,6 +32,9 @@ PREDICTOR_NAMES = {
 }
 # How each predictor is trained unless ``predictor.train.mode`` says otherwise.
 DEFAULT_TRAIN_MODE = {"swiftdiff": "distill"}
+# Predictors whose own net, or whose distillation teacher, is a diffusion model with a
+# ``prediction`` parameterisation (eps unless configured otherwise).
+DIFFUSION_LINEAGE = ("transfusion", "humanmac", "swiftdiff")
 # (refiner, robot_cond) -> the paper's name for the refiner.
 REFINER_NAMES = {
     ("flow", True): "PrediFlow",
@@ -125,6 +128,19 @@ def default_train_mode(config: Mapping[str, Any]) -> str:
     return DEFAULT_TRAIN_MODE.get(str(config.get("predictor", "")).lower(), "data")
 
 
+def default_prediction(config: Mapping[str, Any]) -> str | None:
+    """The diffusion parameterisation a predictor-only run learnt with by default (eps), or None.
+
+    SwiftDiff inherits its teacher's when distilled and has none when trained on data.
+    """
+    pred = str(config.get("predictor", "")).lower()
+    if pred not in DIFFUSION_LINEAGE:
+        return None
+    if pred == "swiftdiff" and config.get("train_mode", "distill") != "distill":
+        return None
+    return "eps"
+
+
 def refiner_name(config: Mapping[str, Any]) -> str | None:
     """Paper name of the run's refiner, or None for a predictor-only run."""
     refiner = config.get("refiner") or "none"
@@ -145,6 +161,10 @@ def run_name(config: Mapping[str, Any]) -> str:
     mode = config.get("train_mode")
     if mode is not None and mode != default_train_mode(config):
         name += f" (trained on {mode})"
+    # The velocity parameterisation is an option of the diffusion predictors (and teachers).
+    prediction = config.get("prediction")
+    if ref is None and prediction is not None and prediction != default_prediction(config):
+        name += f" ({prediction}-prediction)"
     # Mean aggregation is the paper's default; only the other strategy is spelled out.
     if ref is not None and str(config.get("agg", "mean")) != "mean":
         name += f" (agg={config['agg']})"
@@ -193,6 +213,9 @@ def read_run(path: Path) -> Run:
         # Runs written before ``train_mode`` was recorded (and train.py's refiner=none runs)
         # used the predictor's default route.
         config.setdefault("train_mode", default_train_mode(config))
+        # ... and before ``prediction`` was recorded, every diffusion predictor was an ε-model.
+        if config.get("prediction") is None and default_prediction(config) is not None:
+            config["prediction"] = default_prediction(config)
     return Run(path=path.parent, config=config, metrics=data)
 
 

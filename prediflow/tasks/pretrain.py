@@ -226,6 +226,14 @@ def _cached_stage(
     return model
 
 
+def diffusion_prediction(pcfg: Any) -> str | None:
+    """The ``prediction`` (eps / v) of a diffusion predictor, or of a distilled one's teacher."""
+    if str(pcfg.get("train", {}).get("mode", "data")) == "distill" and "teacher" in pcfg:
+        return diffusion_prediction(pcfg["teacher"])
+    value = (pcfg.get("net") or {}).get("prediction")
+    return None if value is None else str(value)
+
+
 def load_predictor_file(path: str | Path, dm: Any) -> nn.Module:
     """Load a predictor (or pipeline) model file, refusing one trained on other data."""
     blob = load_model_file(path)
@@ -329,6 +337,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         metrics["config"]["ddim_steps"] = getattr(predictor, "ddim_steps", None)
         # distill or data: the report names SwiftDiff's two training routes apart.
         metrics["config"]["train_mode"] = str(cfg.predictor.train.get("mode", "data"))
+        metrics["config"]["prediction"] = diffusion_prediction(cfg.predictor)
         metrics["wall_s"] = time.perf_counter() - start
     write_json(out_dir / "metrics.json", metrics)
     close_loggers(loggers)
