@@ -37,6 +37,16 @@ $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=1
 # SwiftDiff's student trained directly on data, for comparison with distillation.
 $PY pretrain.py experiment=cpu predictor=swiftdiff predictor.train.mode=data \
   hydra.run.dir=$OUT/predictors/swiftdiff_direct
+# The velocity parameterisation of the diffusion predictors (an option; eps is the default), a
+# SwiftDiff distilled from the v-teacher, and that teacher at 100 DDIM steps.
+$PY pretrain.py experiment=cpu predictor=transfusion size.transfusion.prediction=v \
+  hydra.run.dir=$OUT/predictors_v/transfusion
+$PY pretrain.py experiment=cpu predictor=humanmac size.humanmac.prediction=v \
+  hydra.run.dir=$OUT/predictors_v/humanmac
+$PY pretrain.py experiment=cpu predictor=swiftdiff size.transfusion.prediction=v \
+  hydra.run.dir=$OUT/predictors_v/swiftdiff
+$PY pretrain.py experiment=cpu mode=eval predictor=transfusion size.transfusion.prediction=v \
+  eval_ddim_steps=100 data.max_eval_windows=40 hydra.run.dir=$OUT/predictors_v/transfusion_ddim100
 
 # A nearest-neighbour reference sampler (what a calibrated sampler scores against the constant
 # pose on this data; docs/results.md).
