@@ -10,7 +10,7 @@ with timesteps uniform in ``[1, T - 1]``. The network predicts either
 
 * ``"eps"`` (the anchors): the noise, so ``x_0 = (x_t - sqrt(1 - ah_t) eps) / sqrt(ah_t)``; the
   loss weighs an error in ``x_0`` by the signal-to-noise ratio ``ah / (1 - ah)``, which is
-  ~0.008 at the first step of 20-step DDIM (t = 951), so the high-noise steps that set a
+  ~0.006 at the first step of 20-step DDIM (t = 951), so the high-noise steps that set a
   sample's overall motion are learned last; or
 * ``"v"`` (Salimans & Ho 2022, §4): ``v = sqrt(ah_t) eps - sqrt(1 - ah_t) x_0``, so
   ``x_0 = sqrt(ah_t) x_t - sqrt(1 - ah_t) v`` and ``eps = sqrt(1 - ah_t) x_t + sqrt(ah_t) v``;
@@ -42,7 +42,7 @@ from torch import Tensor, nn
 
 from prediflow.ops.dct import dct_matrix
 
-EpsModel = Callable[[Tensor, Tensor, Tensor | None, Tensor | None], Tensor]
+Denoiser = Callable[[Tensor, Tensor, Tensor | None, Tensor | None], Tensor]
 PREDICTIONS = ("eps", "v")
 
 
@@ -227,7 +227,7 @@ class GaussianDiffusion(nn.Module):
 
     def denoising_loss(
         self,
-        model: EpsModel,
+        model: Denoiser,
         x0: Tensor,
         cond: Tensor,
         p_uncond: float = 0.2,
@@ -259,7 +259,7 @@ class GaussianDiffusion(nn.Module):
     @torch.no_grad()
     def x0_error(
         self,
-        model: EpsModel,
+        model: Denoiser,
         x0: Tensor,
         cond: Tensor | None,
         t: int,
@@ -304,7 +304,7 @@ class GaussianDiffusion(nn.Module):
 
     def ddim_sample(
         self,
-        model: EpsModel,
+        model: Denoiser,
         cond: Tensor,
         n: int,
         t_obs: int,
@@ -346,7 +346,7 @@ class GaussianDiffusion(nn.Module):
 
     def one_step_sample(
         self,
-        model: EpsModel,
+        model: Denoiser,
         cond: Tensor,
         n: int,
         t_obs: int,
