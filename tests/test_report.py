@@ -282,7 +282,7 @@ def test_v_prediction_rows_are_named_and_old_runs_count_as_eps(tmp_path: Path) -
     # The old file and the eps run are one config (two seeds): mean of 0.2 and 0.4.
     assert groups["TransFusion"].get("test/ade_best").mean == pytest.approx(0.3)
     distilled = {**pred, "predictor": "swiftdiff", "train_mode": "distill", "prediction": "v"}
-    assert run_name(distilled) == "SwiftDiff (v-prediction)"
+    assert run_name(distilled) == "SwiftDiff (v-teacher)"
     assert run_name({**pred, "predictor": "swiftdiff"}) == "SwiftDiff (trained on data)"
 
 

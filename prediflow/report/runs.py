@@ -164,7 +164,8 @@ def run_name(config: Mapping[str, Any]) -> str:
     # The velocity parameterisation is an option of the diffusion predictors (and teachers).
     prediction = config.get("prediction")
     if ref is None and prediction is not None and prediction != default_prediction(config):
-        name += f" ({prediction}-prediction)"
+        whose = "teacher" if str(config.get("predictor")).lower() == "swiftdiff" else "prediction"
+        name += f" ({prediction}-{whose})"
     # Mean aggregation is the paper's default; only the other strategy is spelled out.
     if ref is not None and str(config.get("agg", "mean")) != "mean":
         name += f" (agg={config['agg']})"
