@@ -215,7 +215,7 @@ def read_run(path: Path) -> Run:
         # used the predictor's default route.
         config.setdefault("train_mode", default_train_mode(config))
         # ... and before ``prediction`` was recorded, every diffusion predictor was an ε-model.
-        if config.get("prediction") is None and default_prediction(config) is not None:
+        if config.get("prediction") is None:
             config["prediction"] = default_prediction(config)
     return Run(path=path.parent, config=config, metrics=data)
 
