@@ -64,3 +64,26 @@ def test_diffusion_prediction_of_each_training_route() -> None:
             assert diffusion_prediction(pcfg) == (None if name == "dlow" else prediction)
     direct = compose_cfg("pretrain", ["predictor=swiftdiff", "predictor.train.mode=data"])
     assert diffusion_prediction(direct.predictor) is None
+
+
+def test_cache_key_follows_the_training_recipe_not_the_seed(tmp_path) -> None:
+    from types import SimpleNamespace
+
+    from prediflow.tasks.build import predictor_cache_path, training_recipe
+
+    def dm(**kw):
+        base = {"samples_per_epoch": 8192, "batch_size": 256, "augment_p": {"p_rotate": 0.5}}
+        return SimpleNamespace(**(base | kw))
+
+    pcfg = {"name": "transfusion", "ckpt": "auto", "net": {"latent": 128}}
+
+    def path(d, cfg=pcfg):
+        return predictor_cache_path(cfg, tmp_path, "sig", training_recipe(d))
+
+    ref = path(dm())
+    assert ref == path(dm(seed=1)), "the seed must not retrain the cached predictor"
+    assert ref == path(dm(), pcfg | {"ckpt": None}), "ckpt is not part of the key"
+    assert ref.name.startswith("transfusion-sig-")
+    for change in ({"batch_size": 64}, {"samples_per_epoch": 50_000}, {"augment_p": {}}):
+        assert path(dm(**change)) != ref, change
+    assert path(dm(), pcfg | {"net": {"latent": 64}}) != ref

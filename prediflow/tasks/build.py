@@ -95,13 +95,32 @@ def check_run_config(cfg: DictConfig) -> None:
         )
 
 
-def predictor_cache_path(pcfg: Any, cache_dir: str | Path, signature: str) -> Path:
+def training_recipe(dm: Any) -> dict[str, Any]:
+    """The data module's settings that shape a predictor's training (not its data signature).
+
+    Windows per epoch, batch size and augmentation change what a predictor learns from the same
+    data, so they belong in the ``ckpt=auto`` cache key. The seed does not: refiner runs with
+    other seeds share one cached predictor.
+    """
+    return {
+        "samples_per_epoch": int(dm.samples_per_epoch),
+        "batch_size": int(dm.batch_size),
+        "augment": dict(sorted(dm.augment_p.items())),
+    }
+
+
+def predictor_cache_path(
+    pcfg: Any, cache_dir: str | Path, signature: str, recipe: dict[str, Any] | None = None
+) -> Path:
     """Where ``predictor.ckpt=auto`` keeps the predictor for this data + predictor config.
 
-    The key hashes the resolved predictor config without ``ckpt``, so any change of
-    architecture, sizes or training recipe gives another file.
+    The key hashes the resolved predictor config without ``ckpt`` and, when given, the data
+    module's training recipe (:func:`training_recipe`), so any change of architecture, sizes or
+    training recipe gives another file.
     """
     key = dict(plain(pcfg))
     key.pop("ckpt", None)
     name = key.get("name", "predictor")
+    if recipe is not None:
+        key["recipe"] = recipe
     return Path(cache_dir) / "predictors" / f"{name}-{signature}-{config_hash(key)}.pt"

@@ -37,6 +37,7 @@ from prediflow.tasks.build import (
     dims_of,
     plain,
     predictor_cache_path,
+    training_recipe,
 )
 from prediflow.tasks.common import build_callbacks, build_loggers, close_loggers, write_json
 
@@ -210,7 +211,7 @@ def _cached_stage(
     path = (
         Path(cfg.paths.cache_dir)
         / "predictors"
-        / f"{name}-{dm.signature()}-{config_hash(key_cfg)}.pt"
+        / f"{name}-{dm.signature()}-{config_hash(key_cfg | {'recipe': training_recipe(dm)})}.pt"
     )
     dims = dims_of(dm)
     if path.is_file():
@@ -254,7 +255,7 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
     ckpt = pcfg.get("ckpt", "auto")
     if ckpt not in (None, "auto"):
         return load_predictor_file(ckpt, dm)
-    path = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature())
+    path = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature(), training_recipe(dm))
     if path.is_file():
         log.info("reusing predictor %s", path)
         return load_predictor_file(path, dm)
@@ -306,7 +307,9 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             predictor,
         )
         if pcfg.get("ckpt") == "auto":
-            cache = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature())
+            cache = predictor_cache_path(
+                pcfg, cfg.paths.cache_dir, dm.signature(), training_recipe(dm)
+            )
             if not cache.is_file():
                 save_model_file(
                     cache, "predictor", {"predictor": pcfg}, dm.signature(), dims, predictor
