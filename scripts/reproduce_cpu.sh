@@ -34,9 +34,8 @@ $PY pretrain.py -m experiment=cpu predictor=humanmac,dlow hydra.sweep.dir=$OUT/p
 # The 100-step teacher (same weights, 100 DDIM steps) for SwiftDiff's speed-up, on 40 windows.
 $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=100 \
   data.max_eval_windows=40 hydra.run.dir=$OUT/predictors/transfusion_ddim100
-# SwiftDiff's student trained directly on data, for comparison with distillation.
-$PY pretrain.py experiment=cpu predictor=swiftdiff predictor.train.mode=data \
-  hydra.run.dir=$OUT/predictors/swiftdiff_direct
+# SwiftDiff's student trained directly on data (48 epochs), for comparison with distillation.
+$PY pretrain.py experiment=cpu predictor=swiftdiff_data hydra.run.dir=$OUT/predictors/swiftdiff_direct
 # The velocity parameterisation of the diffusion predictors (an option; eps is the default), a
 # SwiftDiff distilled from the v-teacher, and that teacher at 100 DDIM steps.
 $PY pretrain.py experiment=cpu predictor=transfusion size.transfusion.prediction=v \

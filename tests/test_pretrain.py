@@ -64,6 +64,23 @@ def test_diffusion_prediction_of_each_training_route() -> None:
             assert diffusion_prediction(pcfg) == (None if name == "dlow" else prediction)
     direct = compose_cfg("pretrain", ["predictor=swiftdiff", "predictor.train.mode=data"])
     assert diffusion_prediction(direct.predictor) is None
+    assert (
+        diffusion_prediction(compose_cfg("pretrain", ["predictor=swiftdiff_data"]).predictor)
+        is None
+    )
+
+
+def test_swiftdiff_data_is_the_student_trained_longer_on_data() -> None:
+    from omegaconf import OmegaConf
+
+    data = compose_cfg("pretrain", ["predictor=swiftdiff_data", "size=cpu"])
+    distil = compose_cfg("pretrain", ["predictor=swiftdiff", "size=cpu"])
+    assert data.predictor.name == "swiftdiff" and data.predictor.train.mode == "data"
+    assert OmegaConf.to_container(data.predictor.net, resolve=True) == OmegaConf.to_container(
+        distil.predictor.net, resolve=True
+    )
+    assert data.predictor.train.max_epochs == data.size.swiftdiff.data_epochs
+    assert data.predictor.train.max_epochs > distil.predictor.train.max_epochs
 
 
 def test_cache_key_follows_the_training_recipe_not_the_seed(tmp_path) -> None:
