@@ -61,12 +61,17 @@ def test_ddim_timesteps_rejects_bad_counts() -> None:
 
 @pytest.mark.parametrize(
     ("steps", "tol_mean", "tol_std", "prediction"),
-    [(100, 0.06, 0.13, "eps"), (500, 0.05, 0.05, "eps"), (100, 0.06, 0.13, "v")],
+    [
+        (100, 0.06, 0.13, "eps"),
+        (500, 0.05, 0.05, "eps"),
+        (100, 0.06, 0.13, "v"),
+        (100, 0.06, 0.13, "x0"),
+    ],
 )
 def test_ddim_with_the_exact_score_of_gaussian_data_recovers_it(
     steps: int, tol_mean: float, tol_std: float, prediction: str
 ) -> None:
-    # For x0 ~ N(mu, sig^2) the optimal eps-model (and so the optimal v-model) is analytic; DDIM
+    # For x0 ~ N(mu, sig^2) the optimal eps-model (and so the optimal v/x0-model) is analytic; DDIM
     # with it must reproduce the data's mean and std, closer with more steps (no history:
     # t_obs = 0, nothing completed).
     diff = GaussianDiffusion(ddim_steps=20, prediction=prediction).double()
@@ -80,6 +85,8 @@ def test_ddim_with_the_exact_score_of_gaussian_data_recovers_it(
         if prediction == "eps":
             return eps
         x0 = (x_t - (1 - a).sqrt() * eps) / a.sqrt()
+        if prediction == "x0":
+            return x0
         return a.sqrt() * eps - (1 - a).sqrt() * x0  # v (Salimans & Ho 2022)
 
     g = torch.Generator().manual_seed(0)
@@ -90,7 +97,7 @@ def test_ddim_with_the_exact_score_of_gaussian_data_recovers_it(
     assert ((out.std(0) / sig) - 1).abs().max() < tol_std
 
 
-@pytest.mark.parametrize("prediction", ["eps", "v"])
+@pytest.mark.parametrize("prediction", ["eps", "v", "x0"])
 def test_x0_eps_inverts_the_training_target(prediction: str) -> None:
     # A network that outputs its target exactly implies the true (x0, eps) at every t.
     diff = GaussianDiffusion(prediction=prediction).double()
@@ -103,7 +110,7 @@ def test_x0_eps_inverts_the_training_target(prediction: str) -> None:
     torch.testing.assert_close(eps_hat, noise)
 
 
-@pytest.mark.parametrize("prediction", ["eps", "v"])
+@pytest.mark.parametrize("prediction", ["eps", "v", "x0"])
 def test_x0_error_of_the_exact_model_is_the_posterior_variance(prediction: str) -> None:
     # For x0 ~ N(0, sig^2) the best estimate from x_t has error variance
     # sig^2 (1 - a) / (a sig^2 + 1 - a) (Gaussian posterior), whatever the parameterisation.
@@ -114,6 +121,8 @@ def test_x0_error_of_the_exact_model_is_the_posterior_variance(prediction: str) 
         a = diff.alpha_hat[t].view(-1, 1, 1)
         x0 = a.sqrt() * sig**2 * x_t / (a * sig**2 + 1 - a)
         eps = (x_t - a.sqrt() * x0) / (1 - a).sqrt()
+        if prediction == "x0":
+            return x0
         return eps if prediction == "eps" else a.sqrt() * eps - (1 - a).sqrt() * x0
 
     g = torch.Generator().manual_seed(4)
@@ -124,13 +133,14 @@ def test_x0_error_of_the_exact_model_is_the_posterior_variance(prediction: str) 
         assert diff.x0_error(exact, x0, None, t, g) == pytest.approx(expected, rel=0.02)
 
 
-def test_v_target_is_the_velocity_and_unknown_predictions_are_rejected() -> None:
+def test_v_and_x0_targets_and_unknown_predictions_are_rejected() -> None:
     diff = GaussianDiffusion(prediction="v").double()
     x0, noise = _cond(), torch.randn(3, L, D, dtype=torch.float64)
     a = diff.alpha_hat[500]
     torch.testing.assert_close(diff.target(x0, 500, noise), a.sqrt() * noise - (1 - a).sqrt() * x0)
+    torch.testing.assert_close(GaussianDiffusion(prediction="x0").target(x0, 500, noise), x0)
     with pytest.raises(ValueError, match="prediction must be one of"):
-        GaussianDiffusion(prediction="x0")
+        GaussianDiffusion(prediction="score")
 
 
 def test_complete_history_of_the_observation_reproduces_its_lowpassed_history() -> None:

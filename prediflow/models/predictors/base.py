@@ -184,7 +184,7 @@ class DiffusionPredictor(Predictor):
         noise_steps: diffusion steps of the schedule.
         ddim_steps: DDIM steps used by ``sample``.
         p_uncond: condition-dropout probability during training.
-        prediction: ``"eps"`` (the anchors) or ``"v"``; see ``diffusion`` module docstring.
+        prediction: ``"eps"`` (the anchors), ``"v"`` or ``"x0"``; see the ``diffusion`` docstring.
     """
 
     def __init__(

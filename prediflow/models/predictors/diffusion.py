@@ -14,7 +14,11 @@ with timesteps uniform in ``[1, T - 1]``. The network predicts either
   sample's overall motion are learned last; or
 * ``"v"`` (Salimans & Ho 2022, §4): ``v = sqrt(ah_t) eps - sqrt(1 - ah_t) x_0``, so
   ``x_0 = sqrt(ah_t) x_t - sqrt(1 - ah_t) v`` and ``eps = sqrt(1 - ah_t) x_t + sqrt(ah_t) v``;
-  the loss weighs the ``x_0`` error by ``1 + SNR``, never below 1.
+  the loss weighs the ``x_0`` error by ``1 + SNR``, never below 1; or
+* ``"x0"`` (as MDM, Tevet et al. 2023, §3): the clean data itself, so
+  ``eps = (x_t - sqrt(ah_t) x_0) / sqrt(1 - ah_t)``; the loss weighs every step's ``x_0`` error
+  by 1, so the high-noise steps, where ``x_0`` is the conditional mean of the data, get as much
+  of the gradient as the nearly clean ones.
 
 Either way the sampler works from the implied ``(x_0, eps)`` pair, so DDIM and mask completion
 are the same code.
@@ -43,7 +47,7 @@ from torch import Tensor, nn
 from prediflow.ops.dct import dct_matrix
 
 Denoiser = Callable[[Tensor, Tensor, Tensor | None, Tensor | None], Tensor]
-PREDICTIONS = ("eps", "v")
+PREDICTIONS = ("eps", "v", "x0")
 
 
 def cosine_alpha_hat(noise_steps: int = 1000, s: float = 0.008, max_beta: float = 0.999) -> Tensor:
@@ -138,7 +142,8 @@ class GaussianDiffusion(nn.Module):
     Args:
         noise_steps: T, the number of diffusion steps (1000).
         ddim_steps: default number of DDIM steps for ``ddim_sample`` (100).
-        prediction: what the network outputs, ``"eps"`` or ``"v"`` (see the module docstring).
+        prediction: what the network outputs, ``"eps"``, ``"v"`` or ``"x0"`` (see the module
+            docstring).
     """
 
     def __init__(
@@ -195,7 +200,8 @@ class GaussianDiffusion(nn.Module):
         """The ``(x_0, eps)`` estimates implied by the network output ``out`` at ``(x_t, t)``.
 
         Args:
-            out: (B, ...) network output (noise for ``"eps"``, velocity for ``"v"``).
+            out: (B, ...) network output (noise for ``"eps"``, velocity for ``"v"``, clean data
+                for ``"x0"``).
             x_t: (B, ...) noisy input.
             t: (B,) long timesteps or one int.
 
@@ -206,12 +212,16 @@ class GaussianDiffusion(nn.Module):
             return self.one_step_x0(out, x_t, t), out
         ah = self._ah(t, x_t)
         a, b = ah.sqrt(), (1 - ah).sqrt()
+        if self.prediction == "x0":
+            return out, (x_t - a * out) / b
         return a * x_t - b * out, b * x_t + a * out
 
     def target(self, x0: Tensor, t: Tensor | int, noise: Tensor) -> Tensor:
         """The network's regression target for ``x_t = q_sample(x0, t, noise)``."""
         if self.prediction == "eps":
             return noise
+        if self.prediction == "x0":
+            return x0
         ah = self._ah(t, x0)
         return ah.sqrt() * noise - (1 - ah).sqrt() * x0
 

@@ -105,7 +105,7 @@ def direct_loss(
       ``|| one_step(x_T, cond) - x0 ||^2``;
     * ``"eps"``: the denoising loss at the single timestep t*,
       ``|| net(x_t*, cond) - target ||^2`` with ``x_t* = q_sample(x0, t*, eps)`` and the
-      target the noise (or the velocity of a ``prediction="v"`` model).
+      target the noise (or the velocity or clean data of a ``prediction="v"`` or ``"x0"`` model).
 
     Both converge to (a function of) the conditional mean ``E[x0 | cond]``: one-step regression
     cannot represent the multimodal distribution the distilled teacher maps ``x_T`` to, so

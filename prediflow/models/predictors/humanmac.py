@@ -168,7 +168,7 @@ class HumanMAC(DiffusionPredictor):
         noise_steps: diffusion steps (1000).
         ddim_steps: DDIM steps of ``sample`` (100).
         p_uncond: per-sample condition dropout in training (0.2 = 1 - mod_train).
-        prediction: ``"eps"`` (the anchors) or ``"v"`` (see ``diffusion``).
+        prediction: ``"eps"`` (the anchors), ``"v"`` or ``"x0"`` (see ``diffusion``).
     """
 
     def __init__(

@@ -109,7 +109,7 @@ class TransFusion(DiffusionPredictor):
         noise_steps: diffusion steps (1000).
         ddim_steps: DDIM steps of ``sample`` (100).
         p_uncond: per-sample condition dropout in training (0.2 = 1 - mod_train).
-        prediction: ``"eps"`` (the anchors) or ``"v"`` (see ``diffusion``).
+        prediction: ``"eps"`` (the anchors), ``"v"`` or ``"x0"`` (see ``diffusion``).
         one_step: sample with the one-step formula instead of DDIM.
         one_step_ddim_steps: DDIM schedule whose last timestep is the one-step t*.
     """
