@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every CPU-scale result in docs/results.md, end to end on the simulated study (2-core CPU:
-# about an hour and a half). Predictors are trained once and cached under .cache/prediflow/;
+# about two hours and a quarter). Predictors are trained once and cached under .cache/prediflow/;
 # the refiner runs reuse the cached SwiftDiff (predictor.ckpt=auto).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,17 +35,25 @@ $PY pretrain.py -m experiment=cpu predictor=humanmac,dlow hydra.sweep.dir=$OUT/p
 $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=100 \
   data.max_eval_windows=40 hydra.run.dir=$OUT/predictors/transfusion_ddim100
 # SwiftDiff's student trained directly on data (48 epochs), for comparison with distillation.
-$PY pretrain.py experiment=cpu predictor=swiftdiff_data hydra.run.dir=$OUT/predictors/swiftdiff_direct
-# The velocity parameterisation of the diffusion predictors (an option; eps is the default), a
-# SwiftDiff distilled from the v-teacher, and that teacher at 100 DDIM steps.
-$PY pretrain.py experiment=cpu predictor=transfusion size.transfusion.prediction=v \
-  hydra.run.dir=$OUT/predictors_v/transfusion
-$PY pretrain.py experiment=cpu predictor=humanmac size.humanmac.prediction=v \
-  hydra.run.dir=$OUT/predictors_v/humanmac
-$PY pretrain.py experiment=cpu predictor=swiftdiff size.transfusion.prediction=v \
-  hydra.run.dir=$OUT/predictors_v/swiftdiff
-$PY pretrain.py experiment=cpu mode=eval predictor=transfusion size.transfusion.prediction=v \
-  eval_ddim_steps=100 data.max_eval_windows=40 hydra.run.dir=$OUT/predictors_v/transfusion_ddim100
+# Each SwiftDiff trained here is timed by a mode=eval run of its cached model file (the table's
+# row; the report keeps the first of two runs of one config, by path), like the cached ones above.
+$PY pretrain.py experiment=cpu predictor=swiftdiff_data hydra.run.dir=$OUT/swiftdiff_training/direct
+$PY pretrain.py experiment=cpu mode=eval predictor=swiftdiff_data \
+  hydra.run.dir=$OUT/predictors/swiftdiff_direct
+# The velocity (v) and clean-data (x0) parameterisations of the diffusion predictors (options;
+# eps is the default), a SwiftDiff distilled from each teacher, and each teacher at 100 DDIM steps.
+for P in v x0; do
+  $PY pretrain.py experiment=cpu predictor=transfusion size.transfusion.prediction=$P \
+    hydra.run.dir=$OUT/predictors_$P/transfusion
+  $PY pretrain.py experiment=cpu predictor=humanmac size.humanmac.prediction=$P \
+    hydra.run.dir=$OUT/predictors_$P/humanmac
+  $PY pretrain.py experiment=cpu predictor=swiftdiff size.transfusion.prediction=$P \
+    hydra.run.dir=$OUT/swiftdiff_training/${P}_teacher
+  $PY pretrain.py experiment=cpu mode=eval predictor=swiftdiff size.transfusion.prediction=$P \
+    hydra.run.dir=$OUT/predictors_$P/swiftdiff
+  $PY pretrain.py experiment=cpu mode=eval predictor=transfusion size.transfusion.prediction=$P \
+    eval_ddim_steps=100 data.max_eval_windows=40 hydra.run.dir=$OUT/predictors_$P/transfusion_ddim100
+done
 
 # A nearest-neighbour reference sampler (what a calibrated sampler scores against the constant
 # pose on this data; docs/results.md).
