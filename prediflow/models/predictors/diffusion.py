@@ -135,7 +135,7 @@ def history_projector(
 
 
 class GaussianDiffusion(nn.Module):
-    """Cosine DDPM schedule with epsilon loss, DDIM sampling and mask completion.
+    """Cosine DDPM schedule, denoising loss (eps, v or x0), DDIM sampling and mask completion.
 
     Holds only non-persistent buffers (the schedule is rebuilt from the constructor arguments).
 
