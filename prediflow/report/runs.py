@@ -161,7 +161,7 @@ def run_name(config: Mapping[str, Any]) -> str:
     mode = config.get("train_mode")
     if mode is not None and mode != default_train_mode(config):
         name += f" (trained on {mode})"
-    # The velocity parameterisation is an option of the diffusion predictors (and teachers).
+    # The v and x0 parameterisations are options of the diffusion predictors (and teachers).
     prediction = config.get("prediction")
     if ref is None and prediction is not None and prediction != default_prediction(config):
         whose = "teacher" if str(config.get("predictor")).lower() == "swiftdiff" else "prediction"

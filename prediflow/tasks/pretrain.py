@@ -228,7 +228,7 @@ def _cached_stage(
 
 
 def diffusion_prediction(pcfg: Any) -> str | None:
-    """The ``prediction`` (eps / v) of a diffusion predictor, or of a distilled one's teacher."""
+    """The ``prediction`` (eps, v, x0) of a diffusion predictor or of a distilled one's teacher."""
     if str(pcfg.get("train", {}).get("mode", "data")) == "distill" and "teacher" in pcfg:
         return diffusion_prediction(pcfg["teacher"])
     value = (pcfg.get("net") or {}).get("prediction")

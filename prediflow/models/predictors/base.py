@@ -172,14 +172,14 @@ class Predictor(nn.Module):
 
 
 class DiffusionPredictor(Predictor):
-    """A predictor made of an ε-model and :class:`GaussianDiffusion` (TransFusion, HumanMAC).
+    """A denoising network with :class:`GaussianDiffusion` (TransFusion, HumanMAC).
 
     ``sample`` is DDIM with mask completion (``ddim_steps`` steps, no gradients); ``loss`` is the
-    denoising loss (on the noise or the velocity, as ``prediction`` says) on
+    denoising loss (on the noise, the velocity or the clean data, as ``prediction`` says) on
     ``x0 = to_dct(x_full)`` with per-sample condition dropout ``p_uncond``.
 
     Args:
-        net: ``net(x_t, t, cond, cond_mask) -> eps or v`` (B, L, D).
+        net: ``net(x_t, t, cond, cond_mask) -> eps, v or x0`` (B, L, D).
         t_obs, t_pred, n_joints, n_coeffs: see :class:`Predictor`.
         noise_steps: diffusion steps of the schedule.
         ddim_steps: DDIM steps used by ``sample``.

@@ -31,7 +31,7 @@ domain with the truncated inverse DCT, history frames come from the noised obser
 frames from the sample, and the mix is transformed back (``complete_history``).
 
 Model interface used throughout: ``model(x_t (B, L, D), t (B,) long, cond (B, L, D) | None,
-cond_mask (B,) bool | None) -> eps or v (B, L, D)``; ``cond_mask[b] = False`` means "no
+cond_mask (B,) bool | None) -> eps, v or x0 (B, L, D)``; ``cond_mask[b] = False`` means "no
 condition for sample b" (the model behaves as if ``cond`` were None for that row).
 """
 
@@ -243,7 +243,7 @@ class GaussianDiffusion(nn.Module):
         p_uncond: float = 0.2,
         generator: torch.Generator | None = None,
     ) -> Tensor:
-        """MSE on the network's target (noise or velocity) with condition dropout.
+        """MSE on the network's target (noise, velocity or clean data) with condition dropout.
 
         The condition is dropped with probability ``p_uncond`` **per sample** (through
         ``cond_mask``); the anchors drop it for the whole batch at once (``mod_train = 0.8``,
@@ -328,7 +328,7 @@ class GaussianDiffusion(nn.Module):
         The condition doubles as the known signal of mask completion (``mod_test = 1``).
 
         Args:
-            model: the network (noise or velocity, as ``prediction`` says).
+            model: the network (noise, velocity or clean data, as ``prediction`` says).
             cond: (B, L, D) DCT of the padded observation.
             n: N samples per observation.
             t_obs: T_o history frames.
