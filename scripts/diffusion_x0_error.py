@@ -19,13 +19,13 @@ import argparse
 
 import numpy as np
 import torch
+from hydra.utils import instantiate
 
-from prediflow.data import load_trials
+from prediflow.data.catalog import compose_data_cfg
 from prediflow.data.windows import fixed_windows
-from prediflow.lit.checkpoints import load_model_file
 from prediflow.metrics.timing import device_name
 from prediflow.models.predictors.base import DiffusionPredictor
-from prediflow.tasks.build import build_predictor_net
+from prediflow.tasks.pretrain import load_predictor_file
 
 TIMESTEPS = (50, 200, 500, 800, 900, 951, 981, 991)
 
@@ -39,13 +39,13 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    blob = load_model_file(args.ckpt)
-    model = build_predictor_net(blob["config"]["predictor"], blob["dims"])
-    model.load_state_dict(blob["predictor"])
-    model.eval()
+    dm = instantiate(compose_data_cfg(args.data))
+    dm.setup()
+    # Refuses a model file trained on other data (another data signature or window sizes).
+    model = load_predictor_file(args.ckpt, dm).eval()
     if not isinstance(model, DiffusionPredictor):
         raise SystemExit(f"{args.ckpt} holds a {type(model).__name__}, not a diffusion predictor")
-    trials = [t for t in load_trials(args.data) if t.split == args.split]
+    trials = dm.trials[args.split]
     idx = fixed_windows(trials, model.n_frames, 30)
     keep = np.linspace(0, len(idx) - 1, min(args.windows, len(idx))).round().astype(int)
     win = np.stack([trials[i].human[s : s + model.n_frames] for i, s in (idx[k] for k in keep)])
