@@ -33,7 +33,6 @@ from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import PrediFlow
 from prediflow.tasks.build import (
     build_predictor_net,
-    config_hash,
     dims_of,
     plain,
     predictor_cache_path,
@@ -206,12 +205,10 @@ def _distil(
 def _cached_stage(
     key_cfg: dict[str, Any], cfg: DictConfig, dm: Any, build: Any, arch_cfg: dict[str, Any]
 ) -> nn.Module:
-    """Cache an intermediate model (e.g. the one-step teacher) like ``ckpt=auto`` predictors."""
+    """Cache an intermediate model (e.g. the one-step teacher) under a ``ckpt=auto`` key."""
     name = f"{arch_cfg.get('name', 'model')}_{key_cfg['stage']}"
-    path = (
-        Path(cfg.paths.cache_dir)
-        / "predictors"
-        / f"{name}-{dm.signature()}-{config_hash(key_cfg | {'recipe': training_recipe(dm)})}.pt"
+    path = predictor_cache_path(
+        {"name": name, **key_cfg}, cfg.paths.cache_dir, dm.signature(), training_recipe(dm)
     )
     dims = dims_of(dm)
     if path.is_file():
