@@ -104,3 +104,38 @@ def test_cache_key_follows_the_training_recipe_not_the_seed(tmp_path) -> None:
     for change in ({"batch_size": 64}, {"samples_per_epoch": 50_000}, {"augment_p": {}}):
         assert path(dm(**change)) != ref, change
     assert path(dm(), pcfg | {"net": {"latent": 64}}) != ref
+
+
+def test_a_stage_trains_on_its_own_batch_size_and_restores_the_runs(tmp_path) -> None:
+    """DLow's mapping stage trains at its own batch size; the data module gets its own back."""
+    import lightning as L
+    from omegaconf import OmegaConf
+
+    from prediflow.tasks.pretrain import train_predictor
+    from prediflow.tasks.train import setup_data
+
+    cfg = compose_cfg(
+        "pretrain",
+        [
+            *tiny_overrides(tmp_path, tmp_path / "cache"),
+            "predictor=dlow",
+            "+trainer.fast_dev_run=true",
+            "predictor.train.stages.dlow.batch_size=3",
+        ],
+    )
+    dm = setup_data(cfg)
+    run_batch = dm.batch_size
+    assert run_batch != 3
+
+    class Sizes(L.Callback):
+        def __init__(self) -> None:
+            self.seen: list[int] = []
+
+        def on_train_batch_start(self, trainer, module, batch, batch_idx) -> None:
+            self.seen.append(batch["human"].shape[0])
+
+    sizes = Sizes()
+    pcfg = OmegaConf.to_container(cfg.predictor, resolve=True)
+    train_predictor(pcfg, cfg, dm, tmp_path / "out", callbacks=[sizes])
+    assert sizes.seen == [run_batch, 3]  # one batch per stage: the VAE's, then the mapping's
+    assert dm.batch_size == run_batch

@@ -42,6 +42,9 @@ from prediflow.tasks.common import build_callbacks, build_loggers, close_loggers
 
 log = logging.getLogger(__name__)
 
+# Data-module settings a ``predictor.train`` (or stage) config may override for its own fit.
+_STAGE_LOADER_KEYS = ("samples_per_epoch", "batch_size")
+
 
 def _trainer(
     cfg: DictConfig,
@@ -83,14 +86,17 @@ def fit_stage(
         ema_target=ema_target,
         hparams={"predictor_train": tcfg},
     )
-    saved = dm.samples_per_epoch
-    if tcfg.get("samples_per_epoch"):
-        dm.samples_per_epoch = int(tcfg["samples_per_epoch"])
+    # A stage may train on other loader settings than the run (DLow's mapping: batch 32).
+    saved = {key: getattr(dm, key) for key in _STAGE_LOADER_KEYS}
+    for key in _STAGE_LOADER_KEYS:
+        if tcfg.get(key):
+            setattr(dm, key, int(tcfg[key]))
     try:
         trainer = _trainer(cfg, tcfg, out_dir, loggers, callbacks)
         trainer.fit(module, datamodule=dm)
     finally:
-        dm.samples_per_epoch = saved
+        for key, value in saved.items():
+            setattr(dm, key, value)
     if trainer.interrupted:
         raise KeyboardInterrupt(f"predictor training in {out_dir} was interrupted")
     return module.trained()
