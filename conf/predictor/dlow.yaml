@@ -3,8 +3,12 @@
 name: dlow
 ckpt: auto
 net:
-  # Motion relative to the last observed pose, in units of 10 cm (about unit variance).
-  data_scale: 0.1
+  # Motion relative to the last observed pose, in metres as in the anchor (ANCHORS.md §0.1,
+  # §4.1): beta, lambda_v, d_scale and the recon/KL balance below are DLow's H36M values for
+  # squared errors in m^2. A 10 cm unit (the diffusion models' 0.1) multiplies every squared
+  # error by 100: KL then weighs 100x less against reconstruction, the prior samples decode
+  # poorly and exp(-d^2 / d_scale) saturates (docs/results.md has the measured difference).
+  data_scale: 1.0
   _target_: prediflow.models.predictors.dlow.DLow
   nk: 50
   nz: ${size.dlow.nz}
@@ -22,7 +26,9 @@ train:
   warmup_frac: 0.0
   ema_decay: null
   max_epochs: ${size.dlow.vae_epochs}
-  # Stages run in this order, each overriding the keys above (anchor: VAE Adam 1e-3, DLow 1e-4).
+  # Stages run in this order, each overriding the keys above (anchor: VAE Adam 1e-3 at the
+  # run's batch size; DLow mapping Adam 1e-4 at batch 32, so size=cpu's one epoch of 8192
+  # windows is 256 steps).
   stages:
     vae: {max_epochs: "${size.dlow.vae_epochs}", lr: 1.0e-3}
-    dlow: {max_epochs: "${size.dlow.dlow_epochs}", lr: 1.0e-4}
+    dlow: {max_epochs: "${size.dlow.dlow_epochs}", lr: 1.0e-4, batch_size: 32}
