@@ -121,11 +121,12 @@ def test_a_stage_trains_on_its_own_batch_size_and_restores_the_runs(tmp_path) ->
             "predictor=dlow",
             "+trainer.fast_dev_run=true",
             "predictor.train.stages.dlow.batch_size=3",
+            "predictor.train.stages.dlow.samples_per_epoch=6",
         ],
     )
     dm = setup_data(cfg)
-    run_batch = dm.batch_size
-    assert run_batch != 3
+    run_batch, run_samples = dm.batch_size, dm.samples_per_epoch
+    assert run_batch != 3 and run_samples != 6
 
     class Sizes(L.Callback):
         def __init__(self) -> None:
@@ -138,4 +139,14 @@ def test_a_stage_trains_on_its_own_batch_size_and_restores_the_runs(tmp_path) ->
     pcfg = OmegaConf.to_container(cfg.predictor, resolve=True)
     train_predictor(pcfg, cfg, dm, tmp_path / "out", callbacks=[sizes])
     assert sizes.seen == [run_batch, 3]  # one batch per stage: the VAE's, then the mapping's
-    assert dm.batch_size == run_batch
+    assert (dm.batch_size, dm.samples_per_epoch) == (run_batch, run_samples)
+
+
+def test_dlow_stages_follow_the_anchor_at_paper_size() -> None:
+    """ANCHORS.md §4.1: VAE epochs of 5000 windows; mapping epochs of 1000, batch 32, Adam 1e-4."""
+    stages = compose_cfg("pretrain", ["predictor=dlow", "experiment=paper"]).predictor.train.stages
+    assert stages.vae.samples_per_epoch == 5000 and stages.vae.lr == 1.0e-3
+    assert (stages.dlow.samples_per_epoch, stages.dlow.batch_size) == (1000, 32)
+    assert stages.dlow.lr == 1.0e-4
+    cpu = compose_cfg("pretrain", ["predictor=dlow", "experiment=cpu"]).predictor.train.stages
+    assert cpu.vae.samples_per_epoch is None and cpu.dlow.samples_per_epoch is None  # the run's

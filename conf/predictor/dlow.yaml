@@ -28,7 +28,14 @@ train:
   max_epochs: ${size.dlow.vae_epochs}
   # Stages run in this order, each overriding the keys above (anchor: VAE Adam 1e-3 at the
   # run's batch size; DLow mapping Adam 1e-4 at batch 32, so size=cpu's one epoch of 8192
-  # windows is 256 steps).
+  # windows is 256 steps). Epoch lengths come from size (paper: the anchor's 5000 / 1000).
   stages:
-    vae: {max_epochs: "${size.dlow.vae_epochs}", lr: 1.0e-3}
-    dlow: {max_epochs: "${size.dlow.dlow_epochs}", lr: 1.0e-4, batch_size: 32}
+    vae:
+      max_epochs: ${size.dlow.vae_epochs}
+      samples_per_epoch: ${size.dlow.vae_samples}
+      lr: 1.0e-3
+    dlow:
+      max_epochs: ${size.dlow.dlow_epochs}
+      samples_per_epoch: ${size.dlow.dlow_samples}
+      lr: 1.0e-4
+      batch_size: 32

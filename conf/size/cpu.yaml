@@ -12,4 +12,5 @@ humanmac: {latent: 128, depth: 2, ff_dim: 256, ddim_steps: 20, max_epochs: 48, l
 swiftdiff: {latent: 128, depth: 3, max_epochs: 8, data_epochs: 48, one_step_epochs: 4, lr: 1.0e-3, two_stage: false}
 # VAE epochs are cheap (~15 s each); at 4 the decoder had not learnt the mean motion (its
 # prior samples scored 0.29 m mean-sample ADE against 0.16 m for the constant pose).
-dlow: {nz: 32, hidden: 64, vae_epochs: 40, dlow_epochs: 1}
+# vae_samples / dlow_samples: null = the run's samples_per_epoch (8192).
+dlow: {nz: 32, hidden: 64, vae_epochs: 40, dlow_epochs: 1, vae_samples: null, dlow_samples: null}
