@@ -8,6 +8,8 @@ defaults:
 task_name: evaluate
 seed: 0
 ckpt: ???
+# conf/data/<name>.yaml to evaluate on; null: the dataset the model file was trained on.
+dataset: null
 # Override the evaluation protocol stored in the checkpoint (null: keep it).
 n: null
 m: null

@@ -27,6 +27,8 @@ mode: train
 robot_cond: false
 agg: mean
 ckpt_path: null
+# auto: a stage's training continues from its last.ckpt (written every epoch) after a kill.
+resume: auto
 refiner: null
 # Sample the (diffusion) predictor with this many DDIM steps at evaluation (null: as trained),
 # e.g. eval_ddim_steps=100 to time the 100-step teacher of the SwiftDiff comparison.

@@ -29,6 +29,10 @@ robot_cond: true
 agg: mean
 # Resume an interrupted run from this Lightning checkpoint (e.g. <run>/checkpoints/last.ckpt).
 ckpt_path: null
+# auto: a rerun into the same output folder continues where it stopped: from last.ckpt (written
+# every epoch), or straight to the evaluation when prediflow.pt of the same config is complete.
+# false: always train from scratch.
+resume: auto
 
 optim:
   lr: 2.5e-4

@@ -7,6 +7,11 @@ A ``prediflow.pt`` file holds plain containers and tensors only::
      "predictor": state_dict, "refiner": state_dict | None}
 
 so a trained model is rebuilt from its own config with no pickled Python objects.
+
+A model file is untrusted data. :func:`load_model_file` checks its structure (plain values only,
+no OmegaConf interpolations, tensors in the state dicts) and the networks are rebuilt from the
+fixed registry of :mod:`prediflow.models.registry`: no string in the file is ever imported or
+called.
 """
 
 from __future__ import annotations
@@ -41,10 +46,9 @@ def save_model_file(
         "predictor": _unwrap(predictor).state_dict(),
         "refiner": None if refiner is None else refiner.state_dict(),
     }
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(blob, tmp)
-    tmp.replace(path)
-    return path
+    from prediflow.lit.resume import replace_atomically
+
+    return replace_atomically(lambda tmp: torch.save(blob, tmp), path)
 
 
 def _unwrap(module: nn.Module) -> nn.Module:
@@ -69,8 +73,66 @@ def load_model_file(path: str | Path, map_location: str | torch.device = "cpu") 
         ) from err
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
+        if isinstance(blob, dict) and "pytorch-lightning_version" in blob:
+            raise ValueError(
+                f"{path} is a Lightning training checkpoint (last.ckpt), not a prediflow model "
+                "file: resume training with ckpt_path=<it>, or evaluate <run>/checkpoints/"
+                "prediflow.pt"
+            )
         raise ValueError(f"checkpoint {path} has format {got!r}, expected {FORMAT!r}")
+    check_blob(blob, path)
     return blob
+
+
+def check_stored_config(obj: Any, where: str) -> None:
+    """Raise unless ``obj`` is built of dicts with string keys, lists and plain scalars.
+
+    Strings may not hold OmegaConf interpolations (``${...}``): a stored config is resolved
+    before it is saved, so one would only come from a crafted file (``${oc.env:...}``).
+    """
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            if not isinstance(key, str):
+                raise ValueError(f"{where}: non-string key {key!r}")
+            check_stored_config(value, f"{where}.{key}")
+    elif isinstance(obj, list | tuple):
+        for i, value in enumerate(obj):
+            check_stored_config(value, f"{where}[{i}]")
+    elif isinstance(obj, str):
+        if "${" in obj:
+            raise ValueError(f"{where}: interpolation {obj!r} is not allowed in a model file")
+    elif not isinstance(obj, bool | int | float | type(None)):
+        raise ValueError(f"{where}: {type(obj).__name__} is not a plain value")
+
+
+def check_blob(blob: dict[str, Any], path: str | Path) -> None:
+    """Check a model file's structure; ``ValueError`` naming the file and the entry if off."""
+    try:
+        if blob.get("kind") not in ("predictor", "pipeline"):
+            raise ValueError(f"kind {blob.get('kind')!r} is not 'predictor' or 'pipeline'")
+        for key in ("config", "dims"):
+            if not isinstance(blob.get(key), dict):
+                raise ValueError(f"{key} must be a mapping")
+            check_stored_config(blob[key], key)
+        if not isinstance(blob.get("data_signature"), str):
+            raise ValueError("data_signature must be a string")
+        for key, value in blob["dims"].items():
+            if key == "fps":
+                ok = isinstance(value, int | float) and not isinstance(value, bool)
+            else:
+                ok = value is None or (isinstance(value, int) and not isinstance(value, bool))
+            if not ok or (isinstance(value, int | float) and value <= 0):
+                raise ValueError(f"dims.{key}={value!r} is not a positive number")
+        for key in ("predictor", "refiner"):
+            state = blob.get(key)
+            if state is None and key == "refiner":
+                continue
+            if not isinstance(state, dict) or not all(
+                isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()
+            ):
+                raise ValueError(f"{key} must be a state dict of tensors")
+    except ValueError as err:
+        raise ValueError(f"checkpoint {path} is not a valid prediflow model file: {err}") from err
 
 
 def check_data_signature(blob: dict[str, Any], expected: str, path: str | Path) -> None:

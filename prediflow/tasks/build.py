@@ -12,9 +12,10 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
+
+from prediflow.models.registry import build_net
 
 log = logging.getLogger(__name__)
 
@@ -49,9 +50,10 @@ def dims_of(dm: Any) -> dict[str, Any]:
 
 
 def build_predictor_net(pcfg: Any, dims: dict[str, Any]) -> nn.Module:
-    """Instantiate ``predictor.net`` with the data's shapes."""
+    """Build ``predictor.net`` (a registered class, never an imported ``_target_``) for the data."""
     pcfg = plain(pcfg)
-    return instantiate(
+    return build_net(
+        "predictor",
         pcfg["net"],
         t_obs=dims["t_obs"],
         t_pred=dims["t_pred"],
@@ -61,13 +63,17 @@ def build_predictor_net(pcfg: Any, dims: dict[str, Any]) -> nn.Module:
 
 
 def build_refiner_net(rcfg: Any, dims: dict[str, Any], robot_cond: bool) -> nn.Module | None:
-    """Instantiate ``refiner.net`` (``None`` for refiner=none) with the data's shapes."""
+    """Build ``refiner.net`` (``None`` for refiner=none) for the data (registered classes only)."""
     rcfg = plain(rcfg)
     if rcfg is None or rcfg.get("net") is None:
         return None
     robot_dim = 3 * dims["n_keypoints"] if robot_cond else None
-    return instantiate(
-        rcfg["net"], n_coeffs=dims["n_coeffs"], dim=3 * dims["n_joints"], robot_dim=robot_dim
+    return build_net(
+        "refiner",
+        rcfg["net"],
+        n_coeffs=dims["n_coeffs"],
+        dim=3 * dims["n_joints"],
+        robot_dim=robot_dim,
     )
 
 

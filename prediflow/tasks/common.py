@@ -26,6 +26,19 @@ def build_callbacks(cfg: DictConfig) -> list[Any]:
     return [instantiate(v) for v in ccfg.values() if v is not None and "_target_" in v]
 
 
+def reseed(seed: int, dm: Any | None = None) -> None:
+    """Seed every global generator and the data module's augmentation generator.
+
+    Called at each point after which a run must not depend on what came before (e.g. whether
+    its predictor was trained in this process or read from the cache).
+    """
+    import lightning as L
+
+    L.seed_everything(seed, workers=True, verbose=False)
+    if dm is not None and hasattr(dm, "reseed"):
+        dm.reseed()
+
+
 def close_loggers(loggers: list[Any]) -> None:
     """Finish W&B runs so the next job of a multirun (same process) starts a fresh one."""
     for lg in loggers:

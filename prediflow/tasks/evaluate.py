@@ -1,8 +1,14 @@
 """``evaluate``: full metrics + timing of a trained model file (``python evaluate.py ckpt=...``).
 
-The model file (``<run>/checkpoints/prediflow.pt``) carries its resolved config, so the same data,
+The model file (``<run>/checkpoints/prediflow.pt``) carries its resolved config, so the same
 windows and protocol are rebuilt; ``n``, ``m``, ``agg``, ``n_steps`` and ``max_eval_windows`` may
 be overridden. Writes ``<run dir>/metrics.json`` in the schema of the training runs.
+
+A model file is data, never code: the data module is composed from *this* repository's
+``conf/data/<name>.yaml`` (``dataset=...``, default the name stored in the file, which must be one
+of those files), and only plain values (numbers, strings, lists of them) of the stored data config
+are laid over it, never a ``_target_``. The networks come from the fixed registry
+(:mod:`prediflow.models.registry`). The data signature check then refuses other data.
 """
 
 from __future__ import annotations
@@ -15,6 +21,8 @@ from typing import Any
 import lightning as L
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
+
+from prediflow.data.catalog import conf_dir
 
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, load_pipeline
 from prediflow.tasks.common import write_json
@@ -35,10 +43,14 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             run_cfg.eval[key] = int(cfg[key])
     if cfg.get("agg") is not None:
         run_cfg.agg = cfg.agg
-    if cfg.get("max_eval_windows") is not None:
-        run_cfg.data.max_eval_windows = int(cfg.max_eval_windows)
     run_cfg.eval.splits = list(cfg.splits)
-    dm = instantiate(run_cfg.data)
+    data_cfg = eval_data_config(
+        blob["config"].get("data"), cfg.get("dataset"), str(cfg.paths.cache_dir), cfg.ckpt
+    )
+    if cfg.get("max_eval_windows") is not None:
+        data_cfg.max_eval_windows = int(cfg.max_eval_windows)
+    run_cfg.data = data_cfg
+    dm = instantiate(data_cfg)
     dm.prepare_data()
     dm.setup()
     check_data_signature(blob, dm.signature(), cfg.ckpt)
@@ -58,3 +70,84 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     out = write_json(Path(cfg.paths.output_dir) / "metrics.json", metrics)
     log.info("metrics written to %s", out)
     return metrics, {"datamodule": dm, "model": model}
+
+
+# Keys of a stored data config that are never laid over the current one: code (``_target_`` and
+# Hydra's other special keys are refused anyway), names, and paths of the training machine.
+_LOCAL_KEYS = frozenset({"name", "cache_dir", "root"})
+
+
+def known_datasets() -> list[str]:
+    """The dataset names this repository can build (``conf/data/*.yaml``)."""
+    return sorted(p.stem for p in (conf_dir() / "data").glob("*.yaml"))
+
+
+def compose_data(name: str, cache_dir: str) -> DictConfig:
+    """``conf/data/<name>.yaml`` composed from this repository (inside or outside a Hydra app)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    if name not in known_datasets():
+        raise ValueError(f"unknown dataset {name!r}; known: {known_datasets()}")
+    overrides = [f"data={name}", f"paths.cache_dir={cache_dir}"]
+    if GlobalHydra.instance().is_initialized():  # inside the app: its search path is conf/
+        cfg = compose("train", overrides=overrides)
+    else:
+        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+            cfg = compose("train", overrides=overrides)
+    data = cfg.data
+    OmegaConf.resolve(data)
+    return data
+
+
+def overlay_plain(base: DictConfig, stored: Any, where: str = "data") -> None:
+    """Copy the stored config's plain values onto ``base``, for keys ``base`` already has.
+
+    Only scalars and lists of scalars are copied; mappings recurse; ``_``-prefixed keys
+    (``_target_``, ``_args_``, ...) and :data:`_LOCAL_KEYS` are skipped, so nothing read from a
+    model file can choose what is built.
+    """
+    from prediflow.models.registry import check_plain
+
+    if not isinstance(stored, dict):
+        return
+    for key, value in stored.items():
+        if not isinstance(key, str) or key.startswith("_") or key in _LOCAL_KEYS:
+            continue
+        if key not in base:
+            continue
+        current = base[key]
+        if isinstance(value, dict):
+            if isinstance(current, DictConfig):
+                overlay_plain(current, value, f"{where}.{key}")
+            continue
+        try:
+            check_plain(value, f"{where}.{key}")
+        except ValueError as err:
+            log.warning("ignoring stored %s: %s", f"{where}.{key}", err)
+            continue
+        base[key] = value
+
+
+def eval_data_config(
+    stored: Any, dataset: str | None, cache_dir: str, ckpt: str | Path
+) -> DictConfig:
+    """The data config to evaluate a model file on (see the module docstring).
+
+    Args:
+        stored: the ``data`` entry of the model file's config (untrusted).
+        dataset: ``conf/data`` name to use; ``None``: the stored ``data.name``.
+        cache_dir: the current run's cache root.
+        ckpt: the model file, for error messages.
+    """
+    name = dataset or (stored.get("name") if isinstance(stored, dict) else None)
+    if not isinstance(name, str):
+        raise ValueError(f"checkpoint {ckpt} names no dataset; pass dataset=<conf/data name>")
+    if name not in known_datasets():
+        raise ValueError(
+            f"checkpoint {ckpt} was trained on dataset {name!r}, which is not one of this "
+            f"repository's conf/data files {known_datasets()}; pass dataset=<name>"
+        )
+    data = compose_data(name, cache_dir)
+    overlay_plain(data, stored)
+    return data

@@ -29,18 +29,34 @@ from torch import nn
 
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, save_model_file
 from prediflow.lit.predictor_module import PredictorModule
+from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO, resume_path
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import PrediFlow
 from prediflow.tasks.build import (
     build_predictor_net,
+    config_hash,
     dims_of,
     plain,
     predictor_cache_path,
     training_recipe,
 )
-from prediflow.tasks.common import build_callbacks, build_loggers, close_loggers, write_json
+from prediflow.tasks.common import (
+    build_callbacks,
+    build_loggers,
+    close_loggers,
+    reseed,
+    write_json,
+)
 
 log = logging.getLogger(__name__)
+
+
+def cache_lock(path: Path):  # noqa: ANN201 - a FileLock context manager
+    """An inter-process lock guarding the build-or-load of one cache entry."""
+    from filelock import FileLock
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return FileLock(str(path) + ".lock")
 
 # Data-module settings a ``predictor.train`` (or stage) config may override for its own fit.
 _STAGE_LOADER_KEYS = ("samples_per_epoch", "batch_size")
@@ -52,8 +68,9 @@ def _trainer(
     out_dir: Path,
     loggers: list[Any] | None,
     callbacks: list[Any] | None,
+    fingerprint: str,
 ) -> L.Trainer:
-    ckpt = ModelCheckpoint(dirpath=out_dir / "checkpoints", save_last=True, save_top_k=0)
+    ckpt = EpochCheckpoint(out_dir / "checkpoints", fingerprint)
     kwargs: dict[str, Any] = {
         "max_epochs": int(tcfg["max_epochs"]),
         "default_root_dir": str(out_dir),
@@ -63,6 +80,7 @@ def _trainer(
         **kwargs,
         logger=loggers if loggers is not None else CSVLogger(str(out_dir), name="csv", version=""),
         callbacks=[ckpt, *(callbacks or [])],
+        plugins=[SafeCheckpointIO()],
     )
 
 
@@ -76,7 +94,13 @@ def fit_stage(
     loggers: list[Any] | None = None,
     callbacks: list[Any] | None = None,
 ) -> nn.Module:
-    """Train ``trainee.loss`` with the run's trainer config; return the (EMA) trained module."""
+    """Train ``trainee.loss`` with the run's trainer config; return the (EMA) trained module.
+
+    The stage starts from the run's seed (so it trains the same whether the stages before it
+    were trained now or read from the cache) and, with ``resume=auto``, continues from
+    ``<out_dir>/checkpoints/last.ckpt`` if a killed run of the same stage config left one.
+    """
+    reseed(int(cfg.seed), dm)
     module = PredictorModule(
         trainee,
         lr=float(tcfg["lr"]),
@@ -92,8 +116,16 @@ def fit_stage(
         if tcfg.get(key):
             setattr(dm, key, int(tcfg[key]))
     try:
-        trainer = _trainer(cfg, tcfg, out_dir, loggers, callbacks)
-        trainer.fit(module, datamodule=dm)
+        fingerprint = config_hash(
+            {"trainee": type(trainee).__name__, "train": tcfg, "seed": int(cfg.seed)}
+        )
+        trainer = _trainer(cfg, tcfg, out_dir, loggers, callbacks, fingerprint)
+        ckpt_path = None
+        if str(cfg.get("resume", "auto")) == "auto":
+            ckpt_path = resume_path(out_dir / "checkpoints", fingerprint)
+            if ckpt_path is not None:
+                log.info("resuming predictor training from %s", ckpt_path)
+        trainer.fit(module, datamodule=dm, ckpt_path=ckpt_path, weights_only=True)
     finally:
         for key, value in saved.items():
             setattr(dm, key, value)
@@ -217,16 +249,27 @@ def _cached_stage(
         {"name": name, **key_cfg}, cfg.paths.cache_dir, dm.signature(), training_recipe(dm)
     )
     dims = dims_of(dm)
-    if path.is_file():
-        blob = load_model_file(path)
-        check_data_signature(blob, dm.signature(), path)
-        model = build_predictor_net(arch_cfg, dims)
-        model.load_state_dict(blob["predictor"])
-        return model
-    model = build()
-    save_model_file(
-        path, "predictor", {"predictor": arch_cfg, "stage": key_cfg}, dm.signature(), dims, model
-    )
+    with cache_lock(path):
+        if path.is_file():
+            try:
+                blob = load_model_file(path)
+                check_data_signature(blob, dm.signature(), path)
+                # Rebuilt from the current architecture config, never from the file's.
+                model = build_predictor_net(arch_cfg, dims)
+                model.load_state_dict(blob["predictor"])
+                return model
+            except (ValueError, RuntimeError) as err:
+                log.warning("cached stage %s is unusable (%s): training it again", path, err)
+                path.unlink(missing_ok=True)
+        model = build()
+        save_model_file(
+            path,
+            "predictor",
+            {"predictor": arch_cfg, "stage": key_cfg},
+            dm.signature(),
+            dims,
+            model,
+        )
     return model
 
 
@@ -258,16 +301,34 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
     ckpt = pcfg.get("ckpt", "auto")
     if ckpt not in (None, "auto"):
         return load_predictor_file(ckpt, dm)
-    path = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature(), training_recipe(dm))
-    if path.is_file():
-        log.info("reusing predictor %s", path)
-        return load_predictor_file(path, dm)
     if ckpt is None:
         raise ValueError("predictor.ckpt is null: give a model file path or 'auto'")
-    log.info("no cached %s predictor for this data/config: training it (%s)", pcfg["name"], path)
-    out_dir = Path(cfg.paths.cache_dir) / "predictors" / f".train-{path.stem}"
-    predictor = train_predictor(pcfg, cfg, dm, out_dir)
-    save_model_file(path, "predictor", {"predictor": pcfg}, dm.signature(), dims_of(dm), predictor)
+    path = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature(), training_recipe(dm))
+    # One process trains a missing predictor; another one started meanwhile waits, then reads it.
+    with cache_lock(path):
+        cached = _read_cached(path, dm)
+        if cached is not None:
+            return cached
+        log.info("no cached %s predictor for this data/config: training it (%s)", pcfg["name"], path)
+        out_dir = Path(cfg.paths.cache_dir) / "predictors" / f".train-{path.stem}"
+        predictor = train_predictor(pcfg, cfg, dm, out_dir)
+        save_model_file(
+            path, "predictor", {"predictor": pcfg}, dm.signature(), dims_of(dm), predictor
+        )
+    return predictor
+
+
+def _read_cached(path: Path, dm: Any) -> nn.Module | None:
+    """The cached predictor at ``path``; ``None`` (after a warning) if missing or unreadable."""
+    if not path.is_file():
+        return None
+    try:
+        predictor = load_predictor_file(path, dm)
+    except ValueError as err:  # truncated or torn entry: rebuild it
+        log.warning("cached predictor %s is unreadable (%s): training it again", path, err)
+        path.unlink(missing_ok=True)
+        return None
+    log.info("reusing predictor %s", path)
     return predictor
 
 

@@ -22,12 +22,25 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from prediflow.evaluation import choose_shrink, evaluate_split, time_pipeline
-from prediflow.lit.checkpoints import save_model_file
+from prediflow.lit.checkpoints import load_model_file, save_model_file
 from prediflow.lit.refiner_module import RefinerModule
+from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO, resume_path
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import PrediFlow
-from prediflow.tasks.build import build_refiner_net, check_run_config, dims_of, plain
-from prediflow.tasks.common import build_callbacks, build_loggers, close_loggers, write_json
+from prediflow.tasks.build import (
+    build_refiner_net,
+    check_run_config,
+    config_hash,
+    dims_of,
+    plain,
+)
+from prediflow.tasks.common import (
+    build_callbacks,
+    build_loggers,
+    close_loggers,
+    reseed,
+    write_json,
+)
 from prediflow.tasks.pretrain import obtain_predictor
 
 log = logging.getLogger(__name__)
@@ -109,6 +122,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         raise ValueError(f"robot_cond=true but data={cfg.data.name} has no robot/partner stream")
     dims = dims_of(dm)
     predictor = FrozenPredictor(obtain_predictor(cfg, dm))
+    # Training the predictor here (cold cache) or loading it must leave the same random state.
+    reseed(int(cfg.seed), dm)
     refiner = build_refiner_net(cfg.refiner, dims, robot_cond)
     model = PrediFlow(
         predictor, refiner, dims["t_obs"], dims["t_pred"], dims["n_coeffs"], robot_cond
@@ -116,7 +131,15 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     objects: dict[str, Any] = {"datamodule": dm, "model": model}
     loggers: list[Any] = []
     eval_model = model
-    if refiner is not None:
+    ckpt_dir = out_dir / "checkpoints"
+    fingerprint = training_fingerprint(plain(cfg))
+    finished = finished_model(ckpt_dir / "prediflow.pt", fingerprint, dm.signature())
+    if refiner is not None and finished is not None:
+        # Killed after training, during the final evaluation: evaluate, do not retrain.
+        log.info("%s holds this run's trained model: evaluating it", finished)
+        refiner.load_state_dict(load_model_file(finished)["refiner"])
+        eval_model = model
+    elif refiner is not None:
         loggers = build_loggers(cfg)
         module = RefinerModule(
             model,
@@ -133,8 +156,19 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             horizons=tuple(cfg.eval.horizons),
             hparams=plain(cfg),
         )
-        trainer = instantiate(cfg.trainer, logger=loggers or False, callbacks=build_callbacks(cfg))
-        trainer.fit(module, datamodule=dm, ckpt_path=cfg.get("ckpt_path"))
+        epoch_ckpt = EpochCheckpoint(ckpt_dir, fingerprint)
+        trainer = instantiate(
+            cfg.trainer,
+            logger=loggers or False,
+            callbacks=[*build_callbacks(cfg), epoch_ckpt],
+            plugins=[SafeCheckpointIO()],
+        )
+        ckpt_path = cfg.get("ckpt_path")
+        if ckpt_path is None and str(cfg.get("resume", "auto")) == "auto":
+            ckpt_path = resume_path(ckpt_dir, fingerprint)
+            if ckpt_path is not None:
+                log.info("resuming from %s", ckpt_path)
+        trainer.fit(module, datamodule=dm, ckpt_path=ckpt_path, weights_only=True)
         objects.update(module=module, trainer=trainer)
         if trainer.interrupted:
             close_loggers(loggers)
@@ -168,6 +202,29 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     close_loggers(loggers)
     log.info("metrics written to %s", out_dir / "metrics.json")
     return metrics, objects
+
+
+# Config entries that do not change what a refiner run trains: where it writes, what it logs,
+# how it is evaluated and how it was started.
+_NOT_TRAINING = ("ckpt_path", "resume", "paths", "logger", "callbacks", "eval", "task_name")
+
+
+def training_fingerprint(cfg: dict[str, Any]) -> str:
+    """Hash of the resolved config entries a refiner run's training depends on."""
+    return config_hash({k: v for k, v in cfg.items() if k not in _NOT_TRAINING})
+
+
+def finished_model(path: Path, fingerprint: str, signature: str) -> Path | None:
+    """``path`` if it is a complete model file of this configuration and data, else ``None``."""
+    if not path.is_file():
+        return None
+    try:
+        blob = load_model_file(path)
+    except ValueError as err:  # a torn or foreign file: train again, keep nothing of it
+        log.warning("ignoring %s: %s", path, err)
+        return None
+    same = training_fingerprint(blob["config"]) == fingerprint
+    return path if same and blob["data_signature"] == signature else None
 
 
 def run_summary(cfg: DictConfig) -> dict[str, Any]:
