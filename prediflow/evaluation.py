@@ -122,7 +122,10 @@ def evaluate_split(
             mm_gt = [futures[torch.as_tensor(mm_index[i])].to(device) for i in idx]
             rob_fut = robot[:, t_obs:] if use_robot else None
             grp = None if groups is None else [groups[i] for i in idx]
-            y_init, y = model.sample_dct(human, robot, n, m, agg, generator=gen)
+            # Only the observed frames condition the model (it reads the most recent T_o).
+            obs_h = human[:, :t_obs]
+            obs_r = None if robot is None else robot[:, :t_obs]
+            y_init, y = model.sample_dct(obs_h, obs_r, n, m, agg, generator=gen)
             x_init = model.decode_future(y_init, J)  # (B, N, T_p, J, 3)
             upd = {"gt": gt, "mm_gt": mm_gt, "robot_future": rob_fut, "groups": grp}
             if model.refiner is not None:
@@ -136,7 +139,7 @@ def evaluate_split(
                 meters[f"shrink@{lam:g}"].update(mean + lam * (x_init - mean), **upd)
             refine_residuals = getattr(model.refiner, "refine_residuals", None)
             if refine_residuals is not None and m > 1 and lo < 8 * batch_size:
-                cond_h, cond_r = model.conditions(human, robot)
+                cond_h, cond_r = model.conditions(obs_h, obs_r)
                 res = refine_residuals(y_init, cond_h, cond_r, m=m, generator=gen)  # (B,N,M,L,D)
                 centre = res.mean(dim=2, keepdim=True)
                 spread_num += (

@@ -18,11 +18,14 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
 from prediflow.ops.dct import dct_matrix
 from prediflow.ops.padding import pad_last_frame
+
+AGGREGATIONS = ("mean", "all")
 
 
 def flatten_poses(x: Tensor) -> Tensor:
@@ -32,8 +35,140 @@ def flatten_poses(x: Tensor) -> Tensor:
     return x.reshape(*x.shape[:-2], x.shape[-2] * 3)
 
 
+# --------------------------------------------------------------------------- input checks
+def _is_real_dtype(dtype: torch.dtype) -> bool:
+    """Whether a torch dtype is a float or integer dtype (not bool, not complex)."""
+    return dtype != torch.bool and not dtype.is_complex
+
+
+def _all_finite(x: Tensor) -> bool:
+    """Whether every element of ``x`` is finite (integer tensors always are)."""
+    return not x.is_floating_point() or bool(torch.isfinite(x).all())
+
+
+def _as_tensor(x: Any, name: str, like: Tensor) -> Tensor:
+    """Convert a real-valued array to a tensor with ``like``'s dtype and device.
+
+    Args:
+        x: a ``torch.Tensor`` or ``numpy.ndarray`` of any float or integer dtype, any shape.
+        name: the argument's name, for error messages (``"human"``, ``"robot"``).
+        like: a tensor with the target dtype and device (the model's parameters).
+
+    Returns:
+        ``x`` as a tensor of ``like.dtype`` on ``like.device``, same shape (no copy if it
+        already is one).
+
+    Raises:
+        TypeError: for anything but a real-valued tensor/array (lists, strings, bool, complex).
+        ValueError: if ``x`` contains NaN/inf, or values beyond the range of ``like.dtype``.
+    """
+    if isinstance(x, np.ndarray):
+        if x.dtype.kind not in "iuf":
+            raise TypeError(
+                f"{name} must be a float or integer array, got a numpy array of dtype {x.dtype}"
+            )
+        src = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float64))
+    elif isinstance(x, Tensor):
+        if not _is_real_dtype(x.dtype):
+            raise TypeError(f"{name} must be a float or integer tensor, got dtype {x.dtype}")
+        src = x
+    else:
+        raise TypeError(
+            f"{name} must be a torch.Tensor or numpy.ndarray of poses, got {type(x).__name__}"
+        )
+    if not _all_finite(src):
+        raise ValueError(f"{name} contains NaN or inf")
+    out = src.to(device=like.device, dtype=like.dtype)
+    if not _all_finite(out):
+        biggest = src.abs().max().item()
+        raise ValueError(
+            f"{name} has values beyond the range of {like.dtype} (max |x| = {biggest:.3g}); "
+            "poses are expected in metres"
+        )
+    return out
+
+
+def _as_count(value: Any, name: str) -> int:
+    """Validate a sample count (N or M): a Python or numpy integer >= 1, never a bool.
+
+    Raises:
+        ValueError: for bools, floats (even 3.0), strings, other types and values < 1.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(
+            f"{name} must be an integer >= 1, got {value!r} of type {type(value).__name__}"
+        )
+    if value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {int(value)}")
+    return int(value)
+
+
+def _check_agg(agg: Any) -> str:
+    """Validate the aggregation mode: ``"mean"`` or ``"all"``."""
+    if not isinstance(agg, str) or agg not in AGGREGATIONS:
+        raise ValueError(f'agg must be "mean" or "all", got {agg!r}')
+    return agg
+
+
+def _check_poses(obs: Tensor, name: str, t_obs: int) -> None:
+    """Validate a (B, T, P, 3) observation with B >= 1, P >= 1 and T >= T_o.
+
+    Raises:
+        ValueError: naming ``name`` and the offending shape.
+    """
+    if obs.dim() != 4 or obs.shape[-1] != 3:
+        raise ValueError(f"{name} must be (B, T_o, J, 3), got {tuple(obs.shape)}")
+    if obs.shape[0] == 0:
+        raise ValueError(f"{name} is an empty batch (B = 0), got {tuple(obs.shape)}")
+    if obs.shape[2] == 0:
+        raise ValueError(f"{name} has zero joints/keypoints, got {tuple(obs.shape)}")
+    if obs.shape[1] < t_obs:
+        raise ValueError(f"{name} has {obs.shape[1]} frames, need T_o={t_obs}")
+
+
+def _check_robot_matches(human: Tensor, robot: Tensor) -> None:
+    """The robot observation (B, T, K, 3) must cover the same B windows and T frames as human.
+
+    Raises:
+        ValueError: for a robot of another rank, last dim, batch size or frame count.
+    """
+    if robot.dim() != 4 or robot.shape[-1] != 3:
+        raise ValueError(
+            f"robot must be (B, T, K, 3) like human {tuple(human.shape)}, got {tuple(robot.shape)}"
+        )
+    if robot.shape[0] != human.shape[0]:
+        raise ValueError(f"robot has batch size {robot.shape[0]} but human has {human.shape[0]}")
+    if robot.shape[1] != human.shape[1]:
+        raise ValueError(
+            f"robot has {robot.shape[1]} frames but human has {human.shape[1]}: "
+            "both streams must cover the same frames"
+        )
+
+
+def _check_finite_output(x: Tensor, what: str, human: Tensor) -> None:
+    """Raise if a computed tensor overflowed although the (finite) input did not.
+
+    Args:
+        x: the computed tensor (DCT coefficients or poses).
+        what: what ``x`` is, for the message.
+        human: the (finite) input, to report its largest magnitude.
+    """
+    if not _all_finite(x):
+        biggest = human.abs().max().item() if human.numel() else 0.0
+        raise ValueError(
+            f"{what} is not finite (NaN or inf) although the input is: the input is probably "
+            f"out of range (positions are expected in metres; largest |value| = {biggest:.3g})"
+        )
+
+
 class PrediFlow(nn.Module):
     """Frozen predictor + optional refiner, in the frequency domain.
+
+    Inputs of :meth:`predict`, :meth:`sample_dct`, :meth:`condition` and
+    :class:`StreamingPredictor` may be ``torch.Tensor`` or ``numpy.ndarray`` of any float or
+    integer dtype on any device: they are converted to the dtype and device of the model's
+    parameters (float32 on the CPU unless the model was moved). Anything else (lists, strings,
+    bool or complex arrays) is a ``TypeError`` naming the argument.
 
     Args:
         predictor: a predictor with ``sample(cond (B, L, D), n) -> (B, N, L, D)`` (frozen).
@@ -66,6 +201,31 @@ class PrediFlow(nn.Module):
         """T = T_o + T_p."""
         return self.t_obs + self.t_pred
 
+    @property
+    def needs_robot(self) -> bool:
+        """Whether inference uses the robot observation (``robot_cond`` and a refiner)."""
+        return self.robot_cond and self.refiner is not None
+
+    def _reference(self) -> Tensor:
+        """A tensor with the dtype and device inputs are converted to (the parameters')."""
+        return next((p for p in self.parameters() if p.is_floating_point()), self.dct)
+
+    def as_input(self, x: Any, name: str = "observation") -> Tensor:
+        """Convert an array to a tensor of the model's parameter dtype and device.
+
+        Args:
+            x: ``torch.Tensor`` or ``numpy.ndarray`` of any float/integer dtype, any shape.
+            name: the argument's name for error messages.
+
+        Returns:
+            A tensor of the same shape on the model's device, in its parameter dtype.
+
+        Raises:
+            TypeError: for non-array inputs or bool/complex dtypes.
+            ValueError: for NaN/inf or values that do not fit the model's dtype.
+        """
+        return _as_tensor(x, name, self._reference())
+
     def encode(self, x_flat: Tensor) -> Tensor:
         """(..., T, D) -> (..., L, D) with the module's DCT matrix."""
         return torch.matmul(self.dct.to(x_flat.dtype), x_flat)
@@ -75,34 +235,69 @@ class PrediFlow(nn.Module):
         x = torch.matmul(self.dct.to(y.dtype).transpose(0, 1), y)  # (..., T, 3J)
         return x[..., self.t_obs :, :].reshape(*x.shape[:-2], self.t_pred, n_joints, 3)
 
-    def condition(self, obs: Tensor) -> Tensor:
+    def condition(self, obs: Tensor | np.ndarray, name: str = "observation") -> Tensor:
         """DCT of the LastFrame-padded observation: (B, T_o', J, 3) -> (B, L, 3J).
 
-        Only the first T_o frames are used, so full windows may be passed.
-        """
-        if obs.dim() != 4 or obs.shape[-1] != 3:
-            raise ValueError(f"observation must be (B, T_o, J, 3), got {tuple(obs.shape)}")
-        if obs.shape[1] < self.t_obs:
-            raise ValueError(f"observation has {obs.shape[1]} frames, need T_o={self.t_obs}")
-        if not torch.isfinite(obs).all():
-            raise ValueError("observation contains NaN or inf")
-        flat = flatten_poses(obs[:, : self.t_obs])  # (B, T_o, 3J)
-        return self.encode(pad_last_frame(flat, self.n_frames))  # (B, L, 3J)
+        ``T_o' >= T_o`` frames are accepted and only the MOST RECENT T_o frames
+        (``obs[:, -T_o:]``) are used, so a history buffer can be passed as is. Full windows
+        (observation + future) must be sliced to ``[:, :T_o]`` by the caller.
 
-    def conditions(self, human: Tensor, robot: Tensor | None) -> tuple[Tensor, Tensor | None]:
-        """C_h and (if ``robot_cond``) C_r; raise if a needed robot stream is missing."""
-        cond_h = self.condition(human)
-        if not self.robot_cond or self.refiner is None:
+        Args:
+            obs: (B, T_o', J, 3) observation, tensor or numpy, any float/integer dtype.
+            name: the argument's name for error messages.
+
+        Returns:
+            (B, L, 3J) condition in the model's dtype, on its device.
+
+        Raises:
+            TypeError: for a non-array or a bool/complex ``obs``.
+            ValueError: for a bad shape, B = 0, zero joints, fewer than T_o frames, NaN/inf,
+                or a DCT that overflows (input out of range).
+        """
+        obs = self.as_input(obs, name)
+        _check_poses(obs, name, self.t_obs)
+        flat = flatten_poses(obs[:, -self.t_obs :])  # (B, T_o, 3J)
+        cond = self.encode(pad_last_frame(flat, self.n_frames))  # (B, L, 3J)
+        _check_finite_output(cond, f"the DCT of {name}", obs)
+        return cond
+
+    def conditions(
+        self, human: Tensor | np.ndarray, robot: Tensor | np.ndarray | None
+    ) -> tuple[Tensor, Tensor | None]:
+        """C_h (B, L, 3J) and, if :attr:`needs_robot`, C_r (B, L, 3K).
+
+        Args:
+            human: (B, T_o', J, 3) human observation (the most recent T_o frames are used).
+            robot: (B, T_o', K, 3) robot observation with the same B and T_o' as ``human``;
+                ignored (may be ``None``) when the model does not use the robot.
+
+        Raises:
+            ValueError: if a needed robot stream is missing or does not match ``human``.
+        """
+        human = self.as_input(human, "human")
+        cond_h = self.condition(human, "human")
+        dim = getattr(self.predictor, "dim", None)
+        if isinstance(dim, int) and cond_h.shape[-1] != dim:
+            raise ValueError(f"human has {human.shape[2]} joints, the model expects {dim // 3}")
+        if not self.needs_robot:
             return cond_h, None
         if robot is None:
             raise ValueError("robot_cond=true but no robot observation was given")
-        return cond_h, self.condition(robot)
+        robot = self.as_input(robot, "robot")
+        _check_robot_matches(human, robot)
+        cond_r = self.condition(robot, "robot")
+        robot_dim = getattr(self.refiner, "robot_dim", None)
+        if isinstance(robot_dim, int) and cond_r.shape[-1] != robot_dim:
+            raise ValueError(
+                f"robot has {robot.shape[2]} keypoints, the model expects {robot_dim // 3}"
+            )
+        return cond_h, cond_r
 
     @torch.inference_mode()
     def sample_dct(
         self,
-        human: Tensor,
-        robot: Tensor | None,
+        human: Tensor | np.ndarray,
+        robot: Tensor | np.ndarray | None,
         n: int,
         m: int = 1,
         agg: str = "mean",
@@ -110,23 +305,39 @@ class PrediFlow(nn.Module):
     ) -> tuple[Tensor, Tensor]:
         """Coarse and refined DCT samples.
 
+        Args:
+            human: (B, T_o', J, 3) human observation, T_o' >= T_o; the most recent T_o frames
+                are used. Tensor or numpy, any float/integer dtype.
+            robot: (B, T_o', K, 3) robot observation (same B, T_o') if :attr:`needs_robot`,
+                else ignored.
+            n: N coarse predictions (integer >= 1).
+            m: M residuals per coarse prediction (integer >= 1).
+            agg: ``"mean"`` or ``"all"``.
+            generator: optional RNG.
+
         Returns:
             ``(y_init (B, N, L, D), y (B, S, L, D))``; ``y`` is ``y_init`` without a refiner.
+
+        Raises:
+            TypeError: for non-array inputs.
+            ValueError: for bad counts, ``agg``, shapes or values, and non-finite outputs.
         """
-        if n < 1 or m < 1:
-            raise ValueError(f"N and M must be >= 1, got N={n}, M={m}")
+        n, m, agg = _as_count(n, "n"), _as_count(m, "m"), _check_agg(agg)
+        human = self.as_input(human, "human")
         cond_h, cond_r = self.conditions(human, robot)
         y_init = self.predictor.sample(cond_h, n, generator=generator)  # (B, N, L, D)
+        _check_finite_output(y_init, "the predictor's output", human)
         if self.refiner is None:
             return y_init, y_init
         y = self.refiner.refine(y_init, cond_h, cond_r, m=m, agg=agg, generator=generator)
+        _check_finite_output(y, "the refiner's output", human)
         return y_init, y
 
     @torch.inference_mode()
     def predict(
         self,
-        human: Tensor,
-        robot: Tensor | None = None,
+        human: Tensor | np.ndarray,
+        robot: Tensor | np.ndarray | None = None,
         n: int = 50,
         m: int = 10,
         agg: str = "mean",
@@ -134,20 +345,44 @@ class PrediFlow(nn.Module):
     ) -> Tensor:
         """Future human motion samples.
 
+        Inputs may be tensors or numpy arrays of any float or integer dtype; they are converted
+        to the model's parameter dtype and device. An observation longer than T_o frames is a
+        history: only its MOST RECENT T_o frames (``human[..., -T_o:, :, :]``) are used.
+
         Args:
-            human: (B, T_o, J, 3) or (T_o, J, 3) observed human poses.
-            robot: (B, T_o, K, 3) or (T_o, K, 3) observed robot keypoints (if robot_cond).
-            n, m, agg: N coarse predictions, M residuals each, aggregation.
+            human: (B, T_o', J, 3) or (T_o', J, 3) observed human poses (metres), T_o' >= T_o.
+            robot: (B, T_o', K, 3) or (T_o', K, 3) observed robot keypoints, same B and T_o'
+                as ``human``; needed iff :attr:`needs_robot`, otherwise ignored.
+            n: N coarse predictions (integer >= 1, not bool).
+            m: M residuals each (integer >= 1, not bool).
+            agg: ``"mean"`` (S = N) or ``"all"`` (S = N·M for a stochastic refiner).
+            generator: optional RNG on the model's device.
 
         Returns:
-            (B, S, T_p, J, 3), or (S, T_p, J, 3) for an unbatched observation.
+            (B, S, T_p, J, 3) finite tensor, or (S, T_p, J, 3) for an unbatched observation.
+
+        Raises:
+            TypeError: if ``human``/``robot`` is not a real-valued tensor or numpy array.
+            ValueError: for bad shapes (B = 0, no joints, < T_o frames, robot not matching
+                human), NaN/inf inputs, bad ``n``/``m``/``agg``, or a non-finite output.
         """
+        human = self.as_input(human, "human")
         single = human.dim() == 3
+        if not self.needs_robot:
+            robot = None
+        elif robot is not None:
+            robot = self.as_input(robot, "robot")
+            if single and robot.dim() != 3:
+                raise ValueError(
+                    f"human is unbatched {tuple(human.shape)}, so robot must be (T, K, 3), "
+                    f"got {tuple(robot.shape)}"
+                )
         if single:
             human = human[None]
             robot = None if robot is None else robot[None]
         _, y = self.sample_dct(human, robot, n, m, agg, generator)
-        out = self.decode_future(y, human.shape[2])
+        out = self.decode_future(y, human.shape[2])  # (B, S, T_p, J, 3)
+        _check_finite_output(out, "the predicted motion", human)
         return out[0] if single else out
 
     @classmethod
@@ -160,36 +395,86 @@ class PrediFlow(nn.Module):
         return load_pipeline(path, map_location=map_location)
 
 
+def _check_frame(frame: Tensor, name: str, buffered: deque[Tensor]) -> None:
+    """A streamed frame must be (P, 3), P >= 1, with the same P as the frames buffered."""
+    if frame.dim() != 2 or frame.shape[-1] != 3 or frame.shape[0] == 0:
+        raise ValueError(f"a {name} frame must be (P, 3) with P >= 1, got {tuple(frame.shape)}")
+    if buffered and buffered[-1].shape != frame.shape:
+        raise ValueError(
+            f"a {name} frame of shape {tuple(frame.shape)} follows frames of shape "
+            f"{tuple(buffered[-1].shape)}; call reset() to start a new stream"
+        )
+
+
 class StreamingPredictor:
-    """Feed frames one at a time (e.g. at 60 Hz); predict once T_o frames are buffered.
+    """Feed frames one at a time (e.g. at 60 Hz); predict once T_o aligned frames are buffered.
+
+    The human and robot buffers always hold the same frames (the last T_o pushed ones).
+
+    Gap policy: if the model uses the robot (:attr:`PrediFlow.needs_robot`) and a frame
+    arrives without a robot frame, the frame cannot be aligned, so BOTH buffers are cleared,
+    the frame is dropped and :attr:`n_gaps` is incremented; predictions resume once T_o new
+    aligned frames have arrived. For a model without robot conditioning the robot argument is
+    ignored. An invalid frame (wrong type, shape, joint count, NaN/inf) raises
+    ``TypeError``/``ValueError`` and leaves the buffers untouched.
 
     Args:
         model: a :class:`PrediFlow`.
-        n, m, agg: sampling settings passed to :meth:`PrediFlow.predict`.
+        n, m, agg: sampling settings passed to :meth:`PrediFlow.predict` (validated here).
+
+    Raises:
+        ValueError: for bad ``n``, ``m`` or ``agg``.
     """
 
     def __init__(self, model: PrediFlow, n: int = 50, m: int = 10, agg: str = "mean") -> None:
-        self.model, self.n, self.m, self.agg = model, n, m, agg
+        self.model = model
+        self.n, self.m, self.agg = _as_count(n, "n"), _as_count(m, "m"), _check_agg(agg)
+        self.n_gaps = 0
         self._human: deque[Tensor] = deque(maxlen=model.t_obs)
         self._robot: deque[Tensor] = deque(maxlen=model.t_obs)
 
     @property
     def ready(self) -> bool:
-        """Whether T_o frames have been received."""
+        """Whether T_o (aligned) frames have been received since the start or the last reset."""
         return len(self._human) == self.model.t_obs
 
-    def push(self, human: Tensor, robot: Tensor | None = None) -> Tensor | None:
-        """Add one frame (human (J, 3), robot (K, 3)); return (S, T_p, J, 3) once ready."""
-        if human.dim() != 2 or human.shape[-1] != 3:
-            raise ValueError(f"a human frame must be (J, 3), got {tuple(human.shape)}")
-        self._human.append(human)
-        if robot is not None:
-            self._robot.append(robot)
+    def reset(self) -> None:
+        """Forget all buffered frames (e.g. at the start of a new stream)."""
+        self._human.clear()
+        self._robot.clear()
+
+    def push(
+        self, human: Tensor | np.ndarray, robot: Tensor | np.ndarray | None = None
+    ) -> Tensor | None:
+        """Add one frame; return predictions once T_o aligned frames are buffered.
+
+        Args:
+            human: (J, 3) human poses of this frame (tensor or numpy, any float/int dtype).
+            robot: (K, 3) robot keypoints of the same frame; ``None`` is a gap if the model
+                uses the robot (see the class docstring), ignored otherwise.
+
+        Returns:
+            (S, T_p, J, 3) predicted futures, or ``None`` until T_o aligned frames arrived.
+
+        Raises:
+            TypeError, ValueError: for an invalid frame (the buffers are not modified).
+        """
+        h = self.model.as_input(human, "human")
+        _check_frame(h, "human", self._human)
+        r: Tensor | None = None
+        if self.model.needs_robot:
+            if robot is None:
+                self.reset()
+                self.n_gaps += 1
+                return None
+            r = self.model.as_input(robot, "robot")
+            _check_frame(r, "robot", self._robot)
+        self._human.append(h)
+        if r is not None:
+            self._robot.append(r)
         if not self.ready:
             return None
-        robot_obs = (
-            torch.stack(list(self._robot)) if len(self._robot) == self.model.t_obs else None
-        )
+        robot_obs = torch.stack(list(self._robot)) if r is not None else None  # (T_o, K, 3)
         return self.model.predict(
             torch.stack(list(self._human)), robot_obs, n=self.n, m=self.m, agg=self.agg
         )

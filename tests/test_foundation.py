@@ -150,22 +150,3 @@ def test_catalog_caches_by_source_config(tmp_path) -> None:
     other = dict(src, T=170)
     assert source_key(other) != source_key(src)
     assert load_source(other, tmp_path, "toy")[0].n_frames == 170
-
-
-def test_code_digest_ignores_a_packages_analysis_modules(tmp_path, monkeypatch) -> None:
-    # A simulator package's data depend on its generating modules only: editing a module it
-    # lists in ANALYSIS_MODULES (plots, probes) must not invalidate caches and checkpoints.
-    from prediflow.data.catalog import code_digest
-
-    pkg = tmp_path / "toysim"
-    pkg.mkdir()
-    init = 'ANALYSIS_MODULES = ("plot.py",)\nfrom toysim.gen import make\n'
-    (pkg / "__init__.py").write_text(init)
-    (pkg / "gen.py").write_text("def make():\n    return 1\n")
-    (pkg / "plot.py").write_text("def draw():\n    pass\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    before = code_digest("toysim.make")
-    (pkg / "plot.py").write_text("def draw():\n    return 'changed'\n")
-    assert code_digest("toysim.make") == before
-    (pkg / "gen.py").write_text("def make():\n    return 2\n")
-    assert code_digest("toysim.make") != before

@@ -30,7 +30,7 @@ def test_bf16_training_step_on_cuda() -> None:
     human = torch.randn(16, 150, 24, 3, device="cuda")
     robot = torch.randn(16, 150, 8, 3, device="cuda")
     y = model.encode(human.flatten(2))
-    cond_h, cond_r = model.conditions(human, robot)
+    cond_h, cond_r = model.conditions(human[:, :30], robot[:, :30])
     y_init = model.predictor.sample(cond_h, 1)[:, 0]
     assert estimate_alpha(y - y_init) > 0
     opt = torch.optim.AdamW(model.refiner.parameters(), lr=1e-3)

@@ -3,8 +3,10 @@ checkpoint:
   dirpath: ${paths.output_dir}/checkpoints
   filename: "epoch{epoch:03d}"
   auto_insert_metric_name: false
-  # Every epoch's end overwrites last.ckpt, so an interrupted run resumes with ckpt_path=...
-  save_last: true
+  # The best epoch by val median ADE. last.ckpt is not this callback's: the run always adds
+  # prediflow.lit.resume.EpochCheckpoint, which rewrites it at every epoch end (random states
+  # included), whether or not the val metric improved.
+  save_last: false
   save_top_k: 1
   monitor: val/ade_median
   mode: min

@@ -16,7 +16,14 @@ data:
 trainer:
   max_epochs: 1
   log_every_n_steps: 1
+  # Quiet logs for tests and CI.
   enable_progress_bar: false
+
+# Lightning refuses a progress-bar callback when enable_progress_bar is false, so drop the
+# default callbacks' bar (build_callbacks skips null entries). With callbacks=none (the default
+# above) this adds only a null entry; with callbacks=default it removes the RichProgressBar.
+callbacks:
+  progress: null
 
 optim:
   alpha_batches: 1

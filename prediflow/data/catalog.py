@@ -2,27 +2,41 @@
 
 A data config names a *source*: a ``_target_`` callable returning ``list[Trial]`` (the simulator,
 or one of the readers in :mod:`prediflow.data.sources`). The trials are cached in the Trial format
-(:mod:`prediflow.data.trial`) under ``<cache_dir>/<name>-<key>``, where the key hashes the source
-config, so a changed config never reads a stale cache, and scripts, notebooks and training all see
-the same trials.
+(:mod:`prediflow.data.trial`) under ``<cache_dir>/<name>-<key>``, where the key
+(:func:`source_key`) hashes :data:`CACHE_VERSION`, the source's declared version
+(:func:`source_version`) and the source config: a changed config or a bumped version never reads
+a stale cache, an edited docstring or refactored reader keeps it, and scripts, notebooks and
+training all see the same trials.
+
+The cache heals itself: every file of a cache folder has its sha256 in ``checksums.json``
+(written last); a folder with a missing, truncated or corrupt file is reported (WARNING), deleted
+and rebuilt. Building happens under an inter-process lock (``<folder>.lock``), so of two runs
+starting on a cold cache the second waits and reads the first one's trials.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import logging
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
+from prediflow.data.cachefs import atomic_write_text, cache_lock, verify_checksums, write_checksums
 from prediflow.data.trial import Trial, load_trial_dir, save_trial_dir
 
 log = logging.getLogger(__name__)
 
-#: Bump when a source's output changes for the same config (invalidates caches).
-CACHE_VERSION = 1
+#: Version of the cache layout (2: ``checksums.json``; keys no longer hash source code).
+#: A source whose output changes for the same config bumps its own version instead
+#: (see :func:`source_version`).
+CACHE_VERSION = 2
+
+_warned_unversioned: set[str] = set()
 
 
 def conf_dir() -> Path:
@@ -42,41 +56,111 @@ def _plain(cfg: Any) -> Any:
     return cfg
 
 
-def code_digest(target: str) -> str:
-    """Hash of the source code that produces a dataset (the ``_target_``'s module or package).
+def _declared_version(module: Any, name: str) -> int | str | None:
+    """The version ``module`` declares for its callable ``name``, if any."""
+    versions = getattr(module, "SOURCE_VERSIONS", None)
+    if isinstance(versions, dict) and name in versions:
+        return versions[name]
+    return getattr(module, "SOURCE_VERSION", None)
 
-    A cache built by an older simulator or reader is then never mistaken for a current one.
+
+def source_version(target: str) -> int | str | None:
+    """The data version a source callable declares (part of the cache key and data signature).
+
+    Bump it whenever the callable's output changes for the same config; nothing else (comments,
+    docstrings, refactoring) invalidates caches or model files. Looked up, first hit wins:
+
+    1. a ``source_version`` attribute of the callable itself;
+    2. ``SOURCE_VERSIONS[<callable name>]`` in the module the ``_target_`` names (several
+       sources in one module, e.g. the readers of :mod:`prediflow.data.sources`);
+    3. ``SOURCE_VERSION`` in that module (e.g. the simulator package ``prediflow.data.sim``);
+    4. 2 and 3 in the module that defines the callable, if it is another one.
+
+    Args:
+        target: the dotted ``_target_`` path, e.g. ``"prediflow.data.sim.simulate_study"``.
+
+    Returns:
+        The declared version, or ``None`` (logged once as a WARNING) when none is declared or
+        the module cannot be imported (instantiating the source then reports why).
     """
-    import importlib
-
-    module_name = target.rsplit(".", 1)[0]
+    module_name, _, name = target.rpartition(".")
     try:
         module = importlib.import_module(module_name)
-    except ImportError:
-        return "unknown"
-    path = Path(getattr(module, "__file__", "") or "")
-    if not path.is_file():
-        return "unknown"
-    # A reader module of this folder is hashed alone; a sub-package (the simulator) as a whole,
-    # except the modules it lists in ANALYSIS_MODULES (plots, probes: they generate nothing).
-    here = Path(__file__).resolve().parent
-    if path.resolve().parent == here:
-        files = [path]
-    else:
-        skip = set(getattr(module, "ANALYSIS_MODULES", ()))
-        files = [f for f in sorted(path.parent.glob("*.py")) if f.name not in skip]
-    digest = hashlib.sha1()
-    for f in files:
-        digest.update(f.name.encode() + f.read_bytes())
-    return digest.hexdigest()[:12]
+    except (ImportError, ValueError):
+        return None
+    fn = getattr(module, name, None)
+    version = getattr(fn, "source_version", None)
+    if version is None:
+        version = _declared_version(module, name)
+    home = sys.modules.get(getattr(fn, "__module__", None) or "")
+    if version is None and home is not None and home is not module:
+        version = _declared_version(home, name)
+    if version is None and target not in _warned_unversioned:
+        _warned_unversioned.add(target)
+        log.warning(
+            "source %s declares no SOURCE_VERSION: its cache key and data signature follow its "
+            "config only; declare one (see prediflow.data.catalog.source_version) and bump it "
+            "whenever its output changes",
+            target,
+        )
+    return version
 
 
 def source_key(source: Any) -> str:
-    """Stable short hash of a source config, the cache version and the producing code."""
+    """Stable short hash of the cache version, the source's declared version and its config."""
     source = _plain(source)
-    code = code_digest(str(source.get("_target_", ""))) if isinstance(source, dict) else ""
-    blob = json.dumps({"v": CACHE_VERSION, "code": code, "source": source}, sort_keys=True)
+    target = str(source.get("_target_", "")) if isinstance(source, dict) else ""
+    blob = json.dumps(
+        {"v": CACHE_VERSION, "source_version": source_version(target), "source": source},
+        sort_keys=True,
+    )
     return hashlib.sha1(blob.encode()).hexdigest()[:12]
+
+
+def _instantiate(source: dict) -> list[Trial]:
+    """Call the source (the one place a dataset is generated or read from raw files)."""
+    from hydra.utils import instantiate
+
+    return list(instantiate(source))
+
+
+def _read_cache(folder: Path) -> tuple[list[Trial] | None, str | None]:
+    """The trials of a verified cache folder, or ``None`` and what is wrong with it."""
+    problem = verify_checksums(folder)
+    if problem is not None:
+        return None, problem
+    try:
+        return load_trial_dir(folder), None
+    except (FileNotFoundError, ValueError) as err:
+        return None, str(err)
+
+
+def _remove(path: Path) -> None:
+    """Delete a file or folder (whatever a damaged cache left behind)."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def _build_cache(source: dict, folder: Path, name: str) -> list[Trial]:
+    """Generate the trials and publish them as ``folder`` (call under the folder's lock)."""
+    for stale in folder.parent.glob(f".{folder.name}-*"):  # left by a killed build
+        _remove(stale)
+    log.info("building dataset %s (cache: %s)", name, folder)
+    trials = _instantiate(source)
+    # Write into a temporary sibling and rename: an interrupted build never leaves a cache that
+    # looks complete, and checksums.json, written last, vouches for every file.
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
+    try:
+        save_trial_dir(trials, tmp)
+        atomic_write_text(tmp / "source.json", json.dumps(source, indent=1, sort_keys=True))
+        write_checksums(tmp)
+        tmp.rename(folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return load_trial_dir(folder)
 
 
 def load_source(
@@ -84,9 +168,13 @@ def load_source(
 ) -> list[Trial]:
     """Instantiate a source config, reading or writing its cache.
 
+    A valid cache is read; a damaged one (a file missing, truncated or corrupt) is reported as a
+    WARNING naming the folder and the file, deleted and rebuilt. Building holds the folder's
+    lock (:func:`~prediflow.data.cachefs.cache_lock`): a concurrent process waits, then reads.
+
     Args:
         source: mapping with ``_target_`` and the callable's keyword arguments.
-        cache_dir: cache root; ``None`` disables caching.
+        cache_dir: cache root; ``None`` disables caching (the source is called every time).
         name: dataset name used in the cache folder.
         key: the cache key (default: :func:`source_key` of ``source`` now); callers that must
             see one dataset for their whole life pass the key they computed once.
@@ -94,36 +182,31 @@ def load_source(
     Returns:
         The trials, each with its split set.
     """
-    from hydra.utils import instantiate
-
     source = _plain(source)
     if not isinstance(source, dict) or "_target_" not in source:
         raise ValueError(
             f"data.source of {name!r} must be a mapping with a _target_, got {source!r}"
         )
     if cache_dir is None:
-        return list(instantiate(source))
+        return _instantiate(source)
     folder = Path(cache_dir) / f"{name}-{key or source_key(source)}"
-    if (folder / "manifest.json").is_file():
-        log.info("reading cached trials from %s", folder)
-        return load_trial_dir(folder)
-    log.info("building dataset %s (cache: %s)", name, folder)
-    trials = list(instantiate(source))
+    if folder.is_dir():  # the common case, without waiting for the lock
+        trials, _ = _read_cache(folder)
+        if trials is not None:
+            log.info("reading cached trials from %s", folder)
+            return trials
     folder.parent.mkdir(parents=True, exist_ok=True)
-    # Write into a temporary sibling and rename: an interrupted build never leaves a cache that
-    # looks complete.
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
-    try:
-        save_trial_dir(trials, tmp)
-        (tmp / "source.json").write_text(json.dumps(source, indent=1, sort_keys=True))
-        try:
-            tmp.rename(folder)
-        except OSError:  # another process finished first: keep its copy
-            shutil.rmtree(tmp, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return load_trial_dir(folder) if (folder / "manifest.json").is_file() else trials
+    with cache_lock(folder):
+        if folder.exists():
+            trials, problem = _read_cache(folder)
+            if trials is not None:  # another process built it while we waited
+                log.info("reading cached trials from %s", folder)
+                return trials
+            log.warning(
+                "dataset cache %s is damaged (%s): deleting it and rebuilding", folder, problem
+            )
+            _remove(folder)
+        return _build_cache(source, folder, name)
 
 
 def compose_data_cfg(name: str, overrides: list[str] | None = None):  # noqa: ANN201 - DictConfig

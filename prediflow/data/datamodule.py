@@ -4,7 +4,11 @@ Train windows are drawn at random positions each epoch (``samples_per_epoch`` of
 all valid starts of all training trials, reproducible from ``(seed, epoch)``); val/test windows sit
 at a fixed stride. A window never straddles two trials. Augmentation (rotation about the robot
 base's vertical axis and x/y mirroring, human and robot together) is applied to training batches
-only. The multimodal ground truths of val/test are computed once and cached next to the trials.
+only. The multimodal ground truths of val/test are computed once and cached next to the trials
+(checksummed, written atomically under a lock, rebuilt with a WARNING if damaged).
+
+The trials are loaded (or generated) at most once per module, whichever of ``prepare_data``,
+``setup`` and :meth:`HRCDataModule.signature` comes first.
 """
 
 from __future__ import annotations
@@ -20,14 +24,74 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from prediflow.data.cachefs import atomic_file, cache_lock
 from prediflow.data.catalog import load_source, source_key
 from prediflow.data.events import window_group
 from prediflow.data.multimodal import multimodal_index
-from prediflow.data.trial import Trial
+from prediflow.data.trial import Trial, trials_digest
 from prediflow.data.windows import WindowSpec, fixed_windows, random_windows
 from prediflow.ops.transforms import augment
 
 log = logging.getLogger(__name__)
+
+
+def _mm_digest(flat: np.ndarray, offsets: np.ndarray) -> str:
+    """sha256 of a flattened multimodal index (stored inside its cache file)."""
+    digest = hashlib.sha256()
+    digest.update(np.ascontiguousarray(flat, dtype=np.int64).data)
+    digest.update(np.ascontiguousarray(offsets, dtype=np.int64).data)
+    return digest.hexdigest()
+
+
+def write_mm_cache(path: Path, index: list[np.ndarray]) -> None:
+    """Write a multimodal index atomically as ``flat``, ``offsets`` and their ``sha256``."""
+    flat = np.concatenate(index).astype(np.int64) if index else np.zeros(0, np.int64)
+    offsets = np.cumsum([0] + [len(ix) for ix in index]).astype(np.int64)
+    with atomic_file(path) as f:
+        np.savez(f, flat=flat, offsets=offsets, sha256=np.array(_mm_digest(flat, offsets)))
+
+
+def read_mm_cache(path: Path, n_windows: int) -> tuple[list[np.ndarray] | None, str | None]:
+    """Read and verify a multimodal index cache of ``n_windows`` windows.
+
+    Returns:
+        ``(index, None)`` for a valid file, ``(None, None)`` when there is none, and
+        ``(None, problem)`` when it is damaged (truncated, not an npz, checksum mismatch,
+        inconsistent offsets).
+    """
+    if not path.is_file():
+        return None, None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            flat, offsets, digest = z["flat"], z["offsets"], str(z["sha256"])
+    except Exception as err:  # whatever makes it unreadable, it is a damaged cache
+        return None, f"unreadable ({type(err).__name__}: {err})"
+    if digest != _mm_digest(flat, offsets):
+        return None, "sha256 mismatch (corrupt)"
+    if (
+        offsets.shape != (n_windows + 1,)
+        or offsets[0] != 0
+        or offsets[-1] != len(flat)
+        or np.any(np.diff(offsets) < 0)
+        or (len(flat) and (flat.min() < 0 or flat.max() >= n_windows))
+    ):
+        return None, f"offsets/indices do not fit {n_windows} windows"
+    return [flat[offsets[i] : offsets[i + 1]] for i in range(n_windows)], None
+
+
+def loader_generator(seed: int, epoch: int) -> torch.Generator:
+    """A DataLoader's own generator: starting an iterator draws its (worker) base seed from it.
+
+    Without one, every iterator draws from the global generator, so *when* Lightning creates
+    the iterators (differently in a resumed fit) would shift every later random number.
+    """
+    return torch.Generator().manual_seed(hash_seed(seed, epoch))
+
+
+def hash_seed(*parts: int) -> int:
+    """A 63-bit seed from integers (stable across processes, unlike ``hash``)."""
+    digest = hashlib.sha256(json.dumps(list(parts)).encode()).digest()
+    return int.from_bytes(digest[:8], "little") >> 1
 
 
 class WindowDataset(Dataset):
@@ -131,6 +195,8 @@ class HRCDataModule(L.LightningDataModule):
         self.max_eval_windows = max_eval_windows
         self.seed = int(seed)
         self.trials: dict[str, list[Trial]] = {}
+        self._all_trials: list[Trial] | None = None
+        self._content_digest: str | None = None
         self.eval_windows: dict[str, np.ndarray] = {}
         self._mm: dict[str, list[np.ndarray]] = {}
         self._generator = torch.Generator().manual_seed(self.seed)
@@ -139,16 +205,30 @@ class HRCDataModule(L.LightningDataModule):
         self.source_key = source_key(source)
 
     # ----------------------------------------------------------------------------- set-up
+    @property
+    def generator(self) -> torch.Generator:
+        """The augmentation generator (its state travels in every ``last.ckpt``)."""
+        return self._generator
+
+    def reseed(self) -> None:
+        """Reset the augmentation generator to the module's seed."""
+        self._generator.manual_seed(self.seed)
+
+    def load_trials(self) -> list[Trial]:
+        """All trials of the dataset, loaded (or generated) on the first call only."""
+        if self._all_trials is None:
+            self._all_trials = load_source(self.source, self.cache_dir, self.name, self.source_key)
+        return self._all_trials
+
     def prepare_data(self) -> None:
         """Build (or read) the trial cache once (Lightning calls this at every ``fit``)."""
-        if not self.trials:
-            load_source(self.source, self.cache_dir, self.name, self.source_key)
+        self.load_trials()
 
     def setup(self, stage: str | None = None) -> None:
         """Load trials, check them against the config and index the windows."""
         if self.trials:
             return
-        trials = load_source(self.source, self.cache_dir, self.name, self.source_key)
+        trials = self.load_trials()
         self._check(trials)
         for split in ("train", "val", "test"):
             self.trials[split] = [t for t in trials if t.split == split]
@@ -218,11 +298,24 @@ class HRCDataModule(L.LightningDataModule):
         """Event vocabulary, if the trials are labelled."""
         return self.trials["train"][0].event_names
 
+    @property
+    def content_digest(self) -> str:
+        """sha256 of the trials' content (:func:`~prediflow.data.trial.trials_digest`)."""
+        if self._content_digest is None:
+            self._content_digest = trials_digest(self.load_trials())
+        return self._content_digest
+
     def signature(self) -> str:
-        """Hash identifying the data and window protocol (stored in checkpoints)."""
+        """Hash identifying the data and window protocol (stored in checkpoints).
+
+        Combines the cache key (cache version, source version and config), the digest of the
+        generated trials, the frame rate and the window lengths: the same data give the same
+        signature in any process; different trials (even from one config) a different one.
+        """
         blob = json.dumps(
             {
                 "source": self.source_key,
+                "content": self.content_digest,
                 "fps": self.fps,
                 "t_obs": self.spec.t_obs,
                 "t_pred": self.spec.t_pred,
@@ -250,11 +343,15 @@ class HRCDataModule(L.LightningDataModule):
             shuffle=False,  # windows are already drawn at random
             num_workers=self.num_workers,
             drop_last=True,
+            generator=loader_generator(self.seed, epoch),
         )
 
     def _eval_loader(self, split: str) -> DataLoader:
         return DataLoader(
-            self.eval_dataset(split), batch_size=self.eval_batch_size, num_workers=self.num_workers
+            self.eval_dataset(split),
+            batch_size=self.eval_batch_size,
+            num_workers=self.num_workers,
+            generator=loader_generator(self.seed, -1),
         )
 
     def val_dataloader(self) -> DataLoader:
@@ -303,21 +400,29 @@ class HRCDataModule(L.LightningDataModule):
                 ).encode()
             ).hexdigest()[:12]
             path = Path(self.cache_dir) / f"{self.name}-mm-{key}.npz"
-        if path is not None and path.is_file():
-            with np.load(path, allow_pickle=False) as z:
-                flat, offsets = z["flat"], z["offsets"]
-            index = [flat[offsets[i] : offsets[i + 1]] for i in range(len(offsets) - 1)]
-        else:
+
+        def compute() -> list[np.ndarray]:
             last = np.stack(
                 [ds.trials[int(ti)].human[int(s) + t_last].reshape(-1) for ti, s in ds.windows]
             )  # (W, 3J)
-            index = multimodal_index(last, self.mm_threshold)
-            if path is not None:
-                offsets = np.cumsum([0] + [len(ix) for ix in index])
-                path.parent.mkdir(parents=True, exist_ok=True)
-                tmp = path.with_suffix(".tmp.npz")
-                np.savez(tmp, flat=np.concatenate(index).astype(np.int64), offsets=offsets)
-                tmp.replace(path)
+            return multimodal_index(last, self.mm_threshold)
+
+        index = None if path is None else read_mm_cache(path, len(ds))[0]
+        if index is None and path is None:
+            index = compute()
+        elif index is None:
+            with cache_lock(path):
+                index, problem = read_mm_cache(path, len(ds))  # another process may have won
+                if index is None:
+                    if problem is not None:
+                        log.warning(
+                            "multimodal-index cache %s is damaged (%s): rebuilding it",
+                            path,
+                            problem,
+                        )
+                        path.unlink(missing_ok=True)
+                    index = compute()
+                    write_mm_cache(path, index)
         self._mm[split] = index
         return index
 

@@ -15,20 +15,26 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import logging
 import math
 import pickle
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath, PureWindowsPath
 
 import numpy as np
 
-from prediflow.data.trial import SPLITS, Skeleton, Trial, load_trial_dir
+from prediflow.data.trial import FORMAT, SPLITS, Skeleton, Trial
 from prediflow.ops.resample import resample
 
 log = logging.getLogger(__name__)
+
+# Data versions of the readers (prediflow.data.catalog.source_version): bump a reader's number when
+# its output changes for the same config; dataset caches and the data signature of model files
+# follow. Comment, docstring or refactoring edits need no bump.
+SOURCE_VERSIONS = {"read_npz": 1, "read_handover": 1, "read_bvh": 1, "read_kth": 1}
 
 # --------------------------------------------------------------------------------------------
 # npz (the prediflow Trial format)
@@ -37,6 +43,10 @@ log = logging.getLogger(__name__)
 
 def read_npz(root: str | Path, splits: dict[str, str] | None = None) -> list[Trial]:
     """Read a Trial directory (``manifest.json`` + one ``.npz`` per trial).
+
+    Every ``file`` entry of the manifest must be a relative path that stays inside ``root``:
+    absolute paths, ``..`` components and symlinks that resolve outside ``root`` are refused.
+    Archives are loaded with ``allow_pickle=False``, so a file cannot run code.
 
     Args:
         root: directory written by :func:`~prediflow.data.trial.save_trial_dir` or by hand.
@@ -47,10 +57,26 @@ def read_npz(root: str | Path, splits: dict[str, str] | None = None) -> list[Tri
 
     Raises:
         FileNotFoundError: if the manifest or a listed file is missing.
-        ValueError: if the manifest or an array is invalid, or ``splits`` names an unknown
-            trial or split.
+        ValueError: naming the manifest or trial file and the problem: a malformed manifest
+            (bad JSON, missing key, wrong type, duplicate trial id, no trials), a ``file``
+            entry outside ``root``, a truncated or corrupt archive, a missing ``human``
+            array, a wrong dtype or shape, zero frames, NaN/inf; or if ``splits`` names an
+            unknown trial or split.
     """
-    trials = load_trial_dir(root)
+    root = Path(root)
+    mpath = root / "manifest.json"
+    if not mpath.is_file():
+        raise FileNotFoundError(f"no manifest.json in {root} (see docs/data.md for the format)")
+    manifest = _npz_manifest(mpath)
+    trials = []
+    for entry in manifest["trials"]:
+        tid = entry["trial_id"]
+        fpath = _npz_trial_path(root, entry["file"], mpath, tid)
+        if not fpath.exists():
+            raise FileNotFoundError(f"trial file {fpath} listed in {mpath} does not exist")
+        if not fpath.is_file():
+            raise ValueError(f"{fpath} (trial {tid!r} of {mpath}) is not a regular file")
+        trials.append(_npz_trial(fpath, _npz_arrays(fpath), manifest, entry))
     if not splits:
         return trials
     ids = {t.trial_id for t in trials}
@@ -61,6 +87,199 @@ def read_npz(root: str | Path, splits: dict[str, str] | None = None) -> list[Tri
     if bad:
         raise ValueError(f"read_npz({root}): splits must be one of {SPLITS}, got {bad}")
     return [dataclasses.replace(t, split=splits.get(t.trial_id, t.split)) for t in trials]
+
+
+def _why(err: BaseException) -> str:
+    """``"<ExceptionType>: <message>"``, shortened, for wrapping low-level errors."""
+    text = f"{type(err).__name__}: {err}"
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
+def _is_str_list(x: object) -> bool:
+    return isinstance(x, list) and all(isinstance(v, str) for v in x)
+
+
+def _npz_manifest(mpath: Path) -> dict:
+    """Load and check ``manifest.json``; return it with a parsed ``skeleton`` and clean entries.
+
+    Raises:
+        ValueError: naming ``mpath`` and the problem.
+    """
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{mpath}: not valid JSON ({err})") from err
+    except (OSError, UnicodeDecodeError, RecursionError) as err:
+        raise ValueError(f"{mpath}: cannot read the manifest ({_why(err)})") from err
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{mpath}: expected a JSON object, got {type(manifest).__name__}")
+    fmt = manifest.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise ValueError(f"{mpath}: unsupported format {fmt!r} (this reader reads {FORMAT!r})")
+    for key in ("fps", "skeleton", "trials"):
+        if key not in manifest:
+            raise ValueError(f"{mpath}: missing key {key!r}")
+    fps = manifest["fps"]
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not math.isfinite(fps):
+        raise ValueError(f"{mpath}: fps must be a finite number, got {fps!r}")
+    if fps <= 0:
+        raise ValueError(f"{mpath}: fps must be > 0, got {fps!r}")
+    sk = manifest["skeleton"]
+    if (
+        not isinstance(sk, dict)
+        or not isinstance(sk.get("name"), str)
+        or not _is_str_list(sk.get("joint_names"))
+        or not isinstance(sk.get("parents"), list)
+        or not all(isinstance(p, int) and not isinstance(p, bool) for p in sk["parents"])
+    ):
+        raise ValueError(
+            f"{mpath}: skeleton must be {{'name': str, 'joint_names': [str], 'parents': [int]}}"
+        )
+    try:
+        skeleton = Skeleton.from_dict(sk)
+    except ValueError as err:
+        raise ValueError(f"{mpath}: invalid skeleton ({err})") from err
+    robot = manifest.get("robot")
+    if robot is not None and (
+        not isinstance(robot, dict)
+        or not isinstance(robot.get("name"), str | None)
+        or not _is_str_list(robot.get("keypoint_names", []))
+    ):
+        raise ValueError(
+            f"{mpath}: robot must be null or {{'name': str, 'keypoint_names': [str]}}"
+        )
+    events = manifest.get("event_names")
+    if events is not None and not _is_str_list(events):
+        raise ValueError(f"{mpath}: event_names must be null or a list of strings")
+    entries = manifest["trials"]
+    if not isinstance(entries, list) or not entries:
+        raise ValueError(f"{mpath}: trials must be a non-empty list of trial entries")
+    seen: set[str] = set()
+    clean = []
+    for n, entry in enumerate(entries):
+        if not isinstance(entry, dict):
+            raise ValueError(f"{mpath}: trials[{n}] must be an object, got {entry!r:.80}")
+        tid = entry.get("trial_id")
+        if isinstance(tid, bool) or not isinstance(tid, str | int) or str(tid) == "":
+            raise ValueError(f"{mpath}: trials[{n}] needs a non-empty trial_id, got {tid!r:.80}")
+        tid = str(tid)
+        if tid in seen:
+            raise ValueError(f"{mpath}: duplicate trial_id {tid!r}")
+        seen.add(tid)
+        if "file" not in entry:
+            raise ValueError(f"{mpath}: trial {tid!r} has no 'file' entry")
+        for key in ("subject", "split"):
+            if not isinstance(entry.get(key, ""), str):
+                raise ValueError(f"{mpath}: trial {tid!r}: {key} must be a string")
+        if not isinstance(entry.get("meta", {}), dict):
+            raise ValueError(f"{mpath}: trial {tid!r}: meta must be an object")
+        clean.append({**entry, "trial_id": tid})
+    return {**manifest, "skeleton": skeleton, "trials": clean}
+
+
+def _npz_trial_path(root: Path, file: object, mpath: Path, tid: str) -> Path:
+    """Resolve a manifest ``file`` entry, refusing anything that leaves ``root``.
+
+    Raises:
+        ValueError: if ``file`` is not a non-empty string, is absolute (POSIX or Windows
+            style), has a ``..`` component, or resolves (through symlinks) outside ``root``.
+    """
+    where = f"{mpath}: trial {tid!r}: file entry {file!r}"
+    if not isinstance(file, str) or not file.strip():
+        raise ValueError(f"{where} must be a non-empty relative path")
+    if "\x00" in file:
+        raise ValueError(f"{where} contains a NUL byte")
+    posix, windows = PurePosixPath(file), PureWindowsPath(file)
+    if posix.is_absolute() or windows.anchor:
+        raise ValueError(f"{where} is an absolute path; entries must be relative to {root}")
+    if ".." in posix.parts or ".." in windows.parts:
+        raise ValueError(f"{where} has a '..' component; entries must stay inside {root}")
+    path = root / file
+    try:
+        real, base = path.resolve(), root.resolve()
+    except (OSError, RuntimeError) as err:  # RuntimeError: symlink loop (Python < 3.13)
+        raise ValueError(f"{where} cannot be resolved ({_why(err)})") from err
+    if not real.is_relative_to(base):
+        raise ValueError(
+            f"{where} resolves to {real}, outside the data folder {base} (symlink?); refused"
+        )
+    return path
+
+
+def _npz_arrays(fpath: Path) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` archive, loaded with ``allow_pickle=False``.
+
+    Raises:
+        ValueError: naming ``fpath`` if it cannot be read, is not an ``.npz`` archive, or an
+            archive member is truncated, corrupt or a pickled (object) array.
+    """
+    member = None
+    try:
+        with open(fpath, "rb") as f:
+            loaded = np.load(f, allow_pickle=False)
+            if not isinstance(loaded, np.lib.npyio.NpzFile):
+                raise ValueError(
+                    f"{fpath}: expected an .npz archive of named arrays, got a single .npy array"
+                )
+            with loaded as z:
+                arrays = {}
+                for member in z.files:
+                    arrays[member] = z[member]
+                return arrays
+    except ValueError as err:
+        if str(err).startswith(f"{fpath}:"):
+            raise
+        problem = err
+    except Exception as err:  # zipfile.BadZipFile, zlib.error, EOFError, OSError, ...
+        problem = err
+    what = "archive" if member is None else f"array {member!r} of the archive"
+    raise ValueError(
+        f"{fpath}: truncated or corrupt .npz ({what} cannot be read: {_why(problem)})"
+    ) from problem
+
+
+def _npz_trial(fpath: Path, arrays: dict[str, np.ndarray], manifest: dict, entry: dict) -> Trial:
+    """Build the Trial of one archive; every problem raises ValueError naming ``fpath``."""
+    if "human" not in arrays:
+        raise ValueError(f"{fpath}: no 'human' array (has {sorted(arrays)})")
+    kinds = {"human": "iuf", "robot": "iuf", "robot_q": "iuf", "events": "iu"}
+    for key, ok in kinds.items():
+        if key in arrays and arrays[key].dtype.kind not in ok:
+            raise ValueError(
+                f"{fpath}: {key} must be a {'real' if ok == 'iuf' else 'integer'} array, "
+                f"got dtype {arrays[key].dtype}"
+            )
+    human = arrays["human"]
+    if human.ndim != 3 or human.shape[-1] != 3:
+        raise ValueError(f"{fpath}: human must be (T, J, 3), got {human.shape}")
+    if human.shape[0] == 0:
+        raise ValueError(f"{fpath}: zero frames (human is {human.shape}); a trial needs T >= 1")
+    with np.errstate(over="ignore", invalid="ignore"):  # float32 overflow -> inf, caught below
+        floats = {
+            k: arrays[k].astype(np.float32) for k in ("human", "robot", "robot_q") if k in arrays
+        }
+    robot = manifest.get("robot")
+    events = manifest.get("event_names")
+    try:
+        return Trial(
+            human=floats["human"],
+            fps=float(manifest["fps"]),
+            skeleton=manifest["skeleton"],
+            trial_id=entry["trial_id"],
+            subject=entry.get("subject", ""),
+            split=entry.get("split", "train"),
+            robot_q=floats.get("robot_q"),
+            robot=floats.get("robot"),
+            robot_name=None if robot is None else robot.get("name"),
+            keypoint_names=None
+            if robot is None
+            else tuple(robot.get("keypoint_names", [])) or None,
+            events=arrays.get("events"),
+            event_names=None if events is None else tuple(events),
+            meta=dict(entry.get("meta", {})),
+        )
+    except (ValueError, TypeError, OverflowError) as err:
+        raise ValueError(f"{fpath}: {err}") from err
 
 
 # --------------------------------------------------------------------------------------------
@@ -186,8 +405,9 @@ def read_handover(
 
     Raises:
         FileNotFoundError: if the folder or its pickles are missing (the data is not shipped).
-        ValueError: if a file is refused, lacks a key, has a wrong shape or NaN; or on bad
-            arguments.
+        ValueError: naming the file, if it cannot be read, is truncated or corrupt, is refused
+            (a global other than NumPy's), lacks a key, or has a non-numeric dtype, a wrong
+            shape, NaN/inf or values beyond float32; or on bad arguments (``fps``, fractions).
     """
     if (
         len(split_fractions) != 3
@@ -199,6 +419,10 @@ def read_handover(
         )
     if max_files is not None and max_files < 1:
         raise ValueError(f"max_files must be >= 1 or None, got {max_files}")
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not fps > 0:
+        raise ValueError(f"fps must be a number > 0, got {fps!r}")
+    if not math.isfinite(fps):
+        raise ValueError(f"fps must be finite, got {fps!r}")
     root = Path(root)
     folder = root / "whole_motions" if (root / "whole_motions").is_dir() else root
     if not folder.is_dir():
@@ -226,48 +450,65 @@ def read_handover(
 
 
 def _read_handover_file(path: Path, fps: float, split: str, kind: str) -> Trial:
+    """Read one handover pickle; every problem raises ValueError naming ``path``."""
     try:
         data = load_pickle_restricted(path)
     except pickle.UnpicklingError as err:
         raise ValueError(f"{path}: {err}") from err
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read ({_why(err)})") from err
+    except Exception as err:  # EOFError, TypeError, ... from truncated or corrupt bytes
+        raise ValueError(
+            f"{path}: truncated or corrupt pickle (cannot be loaded: {_why(err)})"
+        ) from err
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a dict of arrays, got {type(data).__name__}")
     arrays = {}
     for key in ("pose_receiver", "pose_giver"):
         if key not in data:
-            raise ValueError(f"{path}: missing key {key!r} (has {sorted(data)})")
-        a = np.asarray(data[key], dtype=np.float64)
+            raise ValueError(f"{path}: missing key {key!r} (has {sorted(str(k) for k in data)})")
+        raw = data[key]
+        if not isinstance(raw, np.ndarray):
+            raise ValueError(f"{path}: {key} must be a NumPy array, got {type(raw).__name__}")
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(f"{path}: {key} must be a real numeric array, got dtype {raw.dtype}")
+        a = raw.astype(np.float64)
         if a.ndim != 3 or a.shape[1:] != (34, 3) or a.shape[0] < 2:
             raise ValueError(f"{path}: {key} must be (T >= 2, 34, 3), got {a.shape}")
         if not np.isfinite(a).all():
             raise ValueError(f"{path}: {key} contains NaN/inf")
+        if np.abs(a).max() > np.finfo(np.float32).max:
+            raise ValueError(f"{path}: {key} has values beyond the float32 range")
         arrays[key] = a
     if arrays["pose_receiver"].shape != arrays["pose_giver"].shape:
         raise ValueError(
             f"{path}: pose_receiver {arrays['pose_receiver'].shape} and pose_giver "
             f"{arrays['pose_giver'].shape} differ in length"
         )
-    human = resample(arrays["pose_receiver"], HANDOVER_FPS, fps)  # (T', 34, 3)
-    partner = resample(arrays["pose_giver"][:, list(GIVER_UPPER_BODY)], HANDOVER_FPS, fps)
-    return Trial(
-        human=human,
-        fps=float(fps),
-        skeleton=BODY34,
-        trial_id=path.stem,
-        subject="unknown",
-        split=split,
-        robot=partner,  # (T', 24, 3)
-        robot_name="partner_giver",
-        keypoint_names=tuple(BODY34_JOINTS[j] for j in GIVER_UPPER_BODY),
-        meta={
-            "source": "dynamic_handover_h2h",
-            "source_file": path.name,
-            "source_fps": HANDOVER_FPS,
-            "upsampled": bool(fps > HANDOVER_FPS),
-            "kind": kind,
-            "frame": "world",
-        },
-    )
+    try:
+        human = resample(arrays["pose_receiver"], HANDOVER_FPS, fps)  # (T', 34, 3)
+        partner = resample(arrays["pose_giver"][:, list(GIVER_UPPER_BODY)], HANDOVER_FPS, fps)
+        return Trial(
+            human=human,
+            fps=float(fps),
+            skeleton=BODY34,
+            trial_id=path.stem,
+            subject="unknown",
+            split=split,
+            robot=partner,  # (T', 24, 3)
+            robot_name="partner_giver",
+            keypoint_names=tuple(BODY34_JOINTS[j] for j in GIVER_UPPER_BODY),
+            meta={
+                "source": "dynamic_handover_h2h",
+                "source_file": path.name,
+                "source_fps": HANDOVER_FPS,
+                "upsampled": bool(fps > HANDOVER_FPS),
+                "kind": kind,
+                "frame": "world",
+            },
+        )
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from err
 
 
 # --------------------------------------------------------------------------------------------
@@ -655,16 +896,28 @@ KTH_FPS = 120.0
 def _read_xyz_csv(path: Path) -> np.ndarray:
     if not path.is_file():
         raise FileNotFoundError(f"KTH handover file missing: {path}")
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise ValueError(f"{path}: cannot read as CSV ({_why(err)})") from err
     if not rows or rows[0][:3] != ["x", "y", "z"]:
         raise ValueError(f"{path}: expected a header starting with x,y,z")
-    try:
-        xyz = np.array([[float(v) for v in r[:3]] for r in rows[1:] if r], dtype=np.float64)
-    except ValueError as err:
-        raise ValueError(f"{path}: malformed number ({err})") from None
-    if xyz.ndim != 2 or xyz.shape[0] < 2 or not np.isfinite(xyz).all():
+    values = []
+    for n, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        if len(row) < 3:
+            raise ValueError(f"{path}: row {n} has {len(row)} columns, expected x,y,z first")
+        try:
+            values.append([float(v) for v in row[:3]])
+        except ValueError as err:
+            raise ValueError(f"{path}: row {n}: malformed number ({err})") from None
+    xyz = np.array(values, dtype=np.float64).reshape(-1, 3)
+    if xyz.shape[0] < 2 or not np.isfinite(xyz).all():
         raise ValueError(f"{path}: needs >= 2 finite rows of x,y,z")
+    if np.abs(xyz).max() > np.finfo(np.float32).max:
+        raise ValueError(f"{path}: values beyond the float32 range")
     return xyz  # (T, 3)
 
 

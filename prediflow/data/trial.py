@@ -12,15 +12,22 @@ Format (documented for users in ``docs/data.md``)::
                              [robot_q (T, Q)] [robot (T, K, 3)] [events (T,) int64]
 
 All arrays of one trial share T. Every trial of a directory shares fps, skeleton and robot.
+:func:`trials_digest` hashes the content of trials (arrays and descriptions, not the files), so
+the same data give the same digest on any machine, from a cache or freshly generated.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from prediflow.data.cachefs import atomic_file, atomic_write_text
 
 FORMAT = "prediflow-trials/1"
 SPLITS = ("train", "val", "test")
@@ -195,9 +202,8 @@ def save_trial_dir(trials: list[Trial], root: str | Path) -> Path:
             if getattr(t, key) is not None:
                 arrays[key] = getattr(t, key)
         fname = f"{t.trial_id}.npz"
-        tmp = root / f".{fname}.tmp.npz"
-        np.savez_compressed(tmp, **arrays)
-        tmp.replace(root / fname)  # atomic: an interrupted write never leaves a half file
+        with atomic_file(root / fname) as f:  # an interrupted write never leaves a half file
+            np.savez_compressed(f, **arrays)
         entries.append(
             {
                 "trial_id": t.trial_id,
@@ -217,9 +223,7 @@ def save_trial_dir(trials: list[Trial], root: str | Path) -> Path:
         "event_names": None if first.event_names is None else list(first.event_names),
         "trials": entries,
     }
-    tmp = root / ".manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=1))
-    tmp.replace(root / "manifest.json")
+    atomic_write_text(root / "manifest.json", json.dumps(manifest, indent=1))
     return root
 
 
@@ -228,7 +232,8 @@ def load_trial_dir(root: str | Path) -> list[Trial]:
 
     Raises:
         FileNotFoundError: if the manifest or a listed trial file is missing.
-        ValueError: if the manifest is malformed or an array is invalid (NaN, wrong shape).
+        ValueError: if the manifest is malformed, a trial file is unreadable (truncated, not an
+            ``.npz``) or an array is invalid (NaN, wrong shape).
     """
     root = Path(root)
     mpath = root / "manifest.json"
@@ -249,10 +254,9 @@ def load_trial_dir(root: str | Path) -> list[Trial]:
         fpath = root / entry["file"]
         if not fpath.is_file():
             raise FileNotFoundError(f"trial file {fpath} listed in {mpath} does not exist")
-        with np.load(fpath, allow_pickle=False) as z:
-            if "human" not in z:
-                raise ValueError(f"{fpath}: no 'human' array")
-            arrays = {k: z[k] for k in z.files}
+        arrays = _read_npz(fpath)
+        if "human" not in arrays:
+            raise ValueError(f"{fpath}: no 'human' array")
         trials.append(
             Trial(
                 human=arrays["human"],
@@ -273,3 +277,47 @@ def load_trial_dir(root: str | Path) -> list[Trial]:
             )
         )
     return trials
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    """All arrays of an ``.npz`` file; ``ValueError`` naming the file if it is unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as err:
+        raise ValueError(f"{path}: unreadable trial file, truncated or corrupt? ({err})") from err
+
+
+def _update_array(digest: Any, name: str, a: np.ndarray | None) -> None:
+    """Feed one array (name, dtype, shape and bytes; or its absence) into ``digest``."""
+    if a is None:
+        digest.update(f"{name}:none;".encode())
+        return
+    a = np.ascontiguousarray(a)
+    digest.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
+    digest.update(a.data)
+
+
+def trials_digest(trials: list[Trial]) -> str:
+    """Hex sha256 of the content of ``trials`` (in order): every array and description.
+
+    Independent of files and their compression, so a dataset read from a cache and the same one
+    generated afresh, on any machine, have one digest; any changed value changes it.
+    """
+    digest = hashlib.sha256()
+    for t in trials:
+        desc = {
+            "trial_id": t.trial_id,
+            "subject": t.subject,
+            "split": t.split,
+            "fps": float(t.fps),
+            "skeleton": t.skeleton.to_dict(),
+            "robot_name": t.robot_name,
+            "keypoint_names": None if t.keypoint_names is None else list(t.keypoint_names),
+            "event_names": None if t.event_names is None else list(t.event_names),
+            "meta": t.meta,
+        }
+        digest.update(json.dumps(desc, sort_keys=True, default=str).encode())
+        for name in ("human", "robot_q", "robot", "events"):
+            _update_array(digest, name, getattr(t, name))
+    return digest.hexdigest()

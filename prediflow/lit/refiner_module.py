@@ -69,9 +69,11 @@ class RefinerModule(L.LightningModule):
 
     # ------------------------------------------------------------------ helpers
     def _features(self, batch: dict[str, Tensor]) -> dict[str, Tensor | None]:
-        human = batch["human"]  # (B, T, J, 3)
+        human, robot = batch["human"], batch.get("robot")  # (B, T, J, 3), (B, T, K, 3)
         y = self.model.encode(flatten_poses(human))  # (B, L, 3J)
-        cond_h, cond_r = self.model.conditions(human, batch.get("robot"))
+        t_obs = self.model.t_obs  # the model conditions on the observed frames only
+        obs_r = None if robot is None else robot[:, :t_obs]
+        cond_h, cond_r = self.model.conditions(human[:, :t_obs], obs_r)
         return {"y": y, "cond_h": cond_h, "cond_r": cond_r}
 
     def _coarse(self, cond_h: Tensor) -> Tensor:
@@ -152,7 +154,9 @@ class RefinerModule(L.LightningModule):
         model = self.eval_model()
         human = batch["human"]
         J = human.shape[2]
-        _, y = model.sample_dct(human, batch.get("robot"), self.val_n, self.val_m, self.agg)
+        robot, t_obs = batch.get("robot"), model.t_obs
+        obs_r = None if robot is None else robot[:, :t_obs]
+        _, y = model.sample_dct(human[:, :t_obs], obs_r, self.val_n, self.val_m, self.agg)
         pred = model.decode_future(y, J)  # (B, S, T_p, J, 3)
         self.val_metrics.update(pred, human[:, model.t_obs :])
 

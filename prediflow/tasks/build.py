@@ -50,7 +50,7 @@ def dims_of(dm: Any) -> dict[str, Any]:
 
 
 def build_predictor_net(pcfg: Any, dims: dict[str, Any]) -> nn.Module:
-    """Build ``predictor.net`` (a registered class, never an imported ``_target_``) for the data."""
+    """Build ``predictor.net`` for the data (a registered class, never an imported target)."""
     pcfg = plain(pcfg)
     return build_net(
         "predictor",

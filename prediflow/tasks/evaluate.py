@@ -23,7 +23,6 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from prediflow.data.catalog import conf_dir
-
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, load_pipeline
 from prediflow.tasks.common import write_json
 

@@ -58,6 +58,7 @@ def cache_lock(path: Path):  # noqa: ANN201 - a FileLock context manager
     path.parent.mkdir(parents=True, exist_ok=True)
     return FileLock(str(path) + ".lock")
 
+
 # Data-module settings a ``predictor.train`` (or stage) config may override for its own fit.
 _STAGE_LOADER_KEYS = ("samples_per_epoch", "batch_size")
 
@@ -309,7 +310,9 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
         cached = _read_cached(path, dm)
         if cached is not None:
             return cached
-        log.info("no cached %s predictor for this data/config: training it (%s)", pcfg["name"], path)
+        log.info(
+            "no cached %s predictor for this data/config: training it (%s)", pcfg["name"], path
+        )
         out_dir = Path(cfg.paths.cache_dir) / "predictors" / f".train-{path.stem}"
         predictor = train_predictor(pcfg, cfg, dm, out_dir)
         save_model_file(

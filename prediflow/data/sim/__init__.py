@@ -2,8 +2,8 @@
 
 from prediflow.data.sim.study import simulate_study, simulate_trial
 
-# Modules that read or draw trials but take no part in generating them: the data cache key
-# (prediflow.data.catalog.code_digest) does not hash them.
-ANALYSIS_MODULES = ("probe.py", "render.py", "validate.py")
+# Data version of the simulator (prediflow.data.catalog.source_version): bump it when the trials it
+# generates change for the same config (caches and model-file data signatures follow).
+SOURCE_VERSION = 1
 
-__all__ = ["ANALYSIS_MODULES", "simulate_study", "simulate_trial"]
+__all__ = ["SOURCE_VERSION", "simulate_study", "simulate_trial"]

@@ -1,0 +1,128 @@
+"""No finished work lost: last.ckpt every epoch, bit-exact resume, resume into evaluation,
+and the same metrics whether the predictor was trained in the run or read from the cache."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import lightning as L
+import pytest
+import torch
+
+from prediflow.lit.resume import LAST, SafeCheckpointIO
+from tests.conftest import compose_cfg, tiny_overrides
+
+
+def run_train(out: Path, cache: Path, *extra: str):
+    from prediflow.tasks.train import run
+
+    return run(compose_cfg("train", [*tiny_overrides(out, cache), *extra]))
+
+
+class Interrupted(RuntimeError):
+    """A crash in the middle of a fit (Lightning re-raises it after its exception hooks)."""
+
+
+class LastEpochProbe(L.Callback):
+    """Records, at each epoch start, the epoch stored in last.ckpt; can interrupt a run."""
+
+    def __init__(self, record: str, stop_at: int | None = None) -> None:
+        self.record, self.stop_at = Path(record), stop_at
+
+    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        path = Path(trainer.default_root_dir) / "checkpoints" / LAST
+        seen = json.loads(self.record.read_text()) if self.record.is_file() else []
+        epoch = SafeCheckpointIO().load_checkpoint(path)["epoch"] if path.is_file() else None
+        seen.append([trainer.current_epoch, epoch])
+        self.record.write_text(json.dumps(seen))
+        if self.stop_at is not None and trainer.current_epoch == self.stop_at:
+            raise Interrupted(f"stopped at epoch {trainer.current_epoch}")
+
+
+def probe(record: Path, stop_at: int | None = None) -> list[str]:
+    target = f"+callbacks.probe._target_={__name__}.LastEpochProbe"
+    out = [target, f"+callbacks.probe.record={record}"]
+    return out + ([f"+callbacks.probe.stop_at={stop_at}"] if stop_at is not None else [])
+
+
+EPOCHS = ["trainer.max_epochs=3", "data.samples_per_epoch=96"]
+
+
+def test_last_ckpt_is_written_at_every_epoch_end(tmp_path, cache_dir) -> None:
+    """With the best-checkpoint callback on, last.ckpt still advances every epoch."""
+    record = tmp_path / "seen.json"
+    run_train(tmp_path / "run", cache_dir, "callbacks=default", *EPOCHS, *probe(record))
+    seen = json.loads(record.read_text())
+    assert seen == [[0, None], [1, 0], [2, 1]]
+    last = SafeCheckpointIO().load_checkpoint(tmp_path / "run" / "checkpoints" / LAST)
+    assert last["epoch"] == 2
+
+
+def test_interrupted_run_resumes_bit_exactly(tmp_path, cache_dir) -> None:
+    reference, _ = run_train(tmp_path / "ref", cache_dir, *EPOCHS)
+    out = tmp_path / "cut"
+    with pytest.raises(Interrupted):
+        run_train(out, cache_dir, *EPOCHS, *probe(tmp_path / "seen.json", stop_at=2))
+    assert not (out / "metrics.json").exists()
+    resumed, objects = run_train(out, cache_dir, *EPOCHS)
+    # The resumed fit started at epoch 2 (one epoch redone at most), and ends where the
+    # uninterrupted run ended, to the bit.
+    assert objects["trainer"].current_epoch == 3
+    assert resumed["test"] == reference["test"]
+    assert resumed["val"] == reference["val"]
+
+
+def test_run_killed_during_evaluation_does_not_retrain(tmp_path, cache_dir, caplog) -> None:
+    first, _ = run_train(tmp_path, cache_dir, *EPOCHS)
+    last = tmp_path / "checkpoints" / LAST
+    stamp = last.stat().st_mtime_ns
+    (tmp_path / "metrics.json").unlink()  # as if killed before the evaluation finished
+    with caplog.at_level("INFO", logger="prediflow.tasks.train"):
+        again, objects = run_train(tmp_path, cache_dir, *EPOCHS)
+    assert "trainer" not in objects  # no fit at all
+    assert last.stat().st_mtime_ns == stamp
+    assert any("holds this run's trained model" in r.getMessage() for r in caplog.records)
+    assert again["test"] == first["test"]
+
+
+def test_same_metrics_whether_predictor_is_trained_or_cached(tmp_path) -> None:
+    cache = tmp_path / "cold"
+    trained, _ = run_train(tmp_path / "a", cache, "refiner=det")
+    assert len(list((cache / "predictors").glob("swiftdiff-*.pt"))) == 1
+    cached, _ = run_train(tmp_path / "b", cache, "refiner=det")
+    assert cached["test"] == trained["test"]
+    assert cached["val"] == trained["val"]
+
+
+def test_model_file_as_ckpt_path_is_a_clear_error(tmp_path, cache_dir) -> None:
+    run_train(tmp_path / "a", cache_dir)
+    model_file = tmp_path / "a" / "checkpoints" / "prediflow.pt"
+    with pytest.raises(ValueError, match="is a prediflow model file .* not a training checkpoint"):
+        run_train(tmp_path / "b", cache_dir, f"ckpt_path={model_file}")
+
+
+def test_checkpoint_of_another_config_is_not_resumed(tmp_path, cache_dir) -> None:
+    with pytest.raises(Interrupted):
+        run_train(tmp_path, cache_dir, *EPOCHS, *probe(tmp_path / "seen.json", stop_at=1))
+    with pytest.raises(ValueError, match="written by a run of another configuration"):
+        run_train(tmp_path, cache_dir, *EPOCHS, "optim.lr=1e-3")
+
+
+def test_checkpoint_writes_leave_no_temp_files(tmp_path) -> None:
+    io = SafeCheckpointIO()
+    target = tmp_path / "ckpt" / "x.ckpt"
+    io.save_checkpoint({"pytorch-lightning_version": "2", "w": torch.ones(2)}, target)
+    assert sorted(p.name for p in target.parent.iterdir()) == ["x.ckpt"]
+    assert torch.equal(io.load_checkpoint(target)["w"], torch.ones(2))
+
+    def boom(tmp: Path) -> None:
+        tmp.write_bytes(b"half a checkpoint")
+        raise OSError("disk full")
+
+    from prediflow.lit.resume import replace_atomically
+
+    with pytest.raises(OSError, match="disk full"):
+        replace_atomically(boom, target)
+    assert sorted(p.name for p in target.parent.iterdir()) == ["x.ckpt"]  # old file intact
+    assert torch.equal(io.load_checkpoint(target)["w"], torch.ones(2))
