@@ -27,6 +27,7 @@ from lightning.pytorch.loggers import CSVLogger
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
+from prediflow.data.cachefs import cache_lock
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, save_model_file
 from prediflow.lit.predictor_module import PredictorModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO, resume_path
@@ -51,12 +52,13 @@ from prediflow.tasks.common import (
 log = logging.getLogger(__name__)
 
 
-def cache_lock(path: Path):  # noqa: ANN201 - a FileLock context manager
-    """An inter-process lock guarding the build-or-load of one cache entry."""
-    from filelock import FileLock
+def predictor_lock(path: Path):  # noqa: ANN201 - a FileLock context manager
+    """The lock around training-or-reading one cached predictor.
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return FileLock(str(path) + ".lock")
+    It waits without a time limit: the holder may train for hours, and a holder that dies
+    releases the lock with its process.
+    """
+    return cache_lock(path, timeout=-1)
 
 
 # Data-module settings a ``predictor.train`` (or stage) config may override for its own fit.
@@ -250,7 +252,7 @@ def _cached_stage(
         {"name": name, **key_cfg}, cfg.paths.cache_dir, dm.signature(), training_recipe(dm)
     )
     dims = dims_of(dm)
-    with cache_lock(path):
+    with predictor_lock(path):
         if path.is_file():
             try:
                 blob = load_model_file(path)
@@ -306,7 +308,7 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
         raise ValueError("predictor.ckpt is null: give a model file path or 'auto'")
     path = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature(), training_recipe(dm))
     # One process trains a missing predictor; another one started meanwhile waits, then reads it.
-    with cache_lock(path):
+    with predictor_lock(path):
         cached = _read_cached(path, dm)
         if cached is not None:
             return cached

@@ -126,3 +126,17 @@ def test_checkpoint_writes_leave_no_temp_files(tmp_path) -> None:
         replace_atomically(boom, target)
     assert sorted(p.name for p in target.parent.iterdir()) == ["x.ckpt"]  # old file intact
     assert torch.equal(io.load_checkpoint(target)["w"], torch.ones(2))
+
+
+def test_truncated_cached_predictor_is_trained_again(tmp_path, caplog) -> None:
+    cache = tmp_path / "cache"
+    first, _ = run_train(tmp_path / "a", cache, "refiner=none")
+    (entry,) = (cache / "predictors").glob("swiftdiff-*.pt")
+    entry.write_bytes(entry.read_bytes()[: entry.stat().st_size // 2])
+    with caplog.at_level("WARNING", logger="prediflow.tasks.pretrain"):
+        again, _ = run_train(tmp_path / "b", cache, "refiner=none")
+    assert any("is unreadable" in r.getMessage() for r in caplog.records)
+    assert again["test"] == first["test"]  # retrained from the same seed: the same model
+    from prediflow.lit.checkpoints import load_model_file
+
+    assert load_model_file(entry)["kind"] == "predictor"
