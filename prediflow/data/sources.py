@@ -26,7 +26,7 @@ from pathlib import Path, PurePosixPath, PureWindowsPath
 
 import numpy as np
 
-from prediflow.data.trial import FORMAT, SPLITS, Skeleton, Trial
+from prediflow.data.trial import FORMAT, SPLITS, Skeleton, Trial, trial_from_entry
 from prediflow.ops.resample import resample
 
 log = logging.getLogger(__name__)
@@ -258,26 +258,9 @@ def _npz_trial(fpath: Path, arrays: dict[str, np.ndarray], manifest: dict, entry
         floats = {
             k: arrays[k].astype(np.float32) for k in ("human", "robot", "robot_q") if k in arrays
         }
-    robot = manifest.get("robot")
-    events = manifest.get("event_names")
     try:
-        return Trial(
-            human=floats["human"],
-            fps=float(manifest["fps"]),
-            skeleton=manifest["skeleton"],
-            trial_id=entry["trial_id"],
-            subject=entry.get("subject", ""),
-            split=entry.get("split", "train"),
-            robot_q=floats.get("robot_q"),
-            robot=floats.get("robot"),
-            robot_name=None if robot is None else robot.get("name"),
-            keypoint_names=None
-            if robot is None
-            else tuple(robot.get("keypoint_names", [])) or None,
-            events=arrays.get("events"),
-            event_names=None if events is None else tuple(events),
-            meta=dict(entry.get("meta", {})),
-        )
+        events = {"events": arrays["events"]} if "events" in arrays else {}
+        return trial_from_entry({**floats, **events}, manifest, entry, manifest["skeleton"])
     except (ValueError, TypeError, OverflowError) as err:
         raise ValueError(f"{fpath}: {err}") from err
 

@@ -247,8 +247,6 @@ def load_trial_dir(root: str | Path) -> list[Trial]:
         if key not in manifest:
             raise ValueError(f"{mpath}: missing key {key!r}")
     skeleton = Skeleton.from_dict(manifest["skeleton"])
-    robot = manifest.get("robot")
-    events = manifest.get("event_names")
     trials = []
     for entry in manifest["trials"]:
         fpath = root / entry["file"]
@@ -257,26 +255,41 @@ def load_trial_dir(root: str | Path) -> list[Trial]:
         arrays = _read_npz(fpath)
         if "human" not in arrays:
             raise ValueError(f"{fpath}: no 'human' array")
-        trials.append(
-            Trial(
-                human=arrays["human"],
-                fps=float(manifest["fps"]),
-                skeleton=skeleton,
-                trial_id=str(entry["trial_id"]),
-                subject=str(entry.get("subject", "")),
-                split=str(entry.get("split", "train")),
-                robot_q=arrays.get("robot_q"),
-                robot=arrays.get("robot"),
-                robot_name=None if robot is None else robot.get("name"),
-                keypoint_names=None
-                if robot is None
-                else tuple(robot.get("keypoint_names", [])) or None,
-                events=arrays.get("events"),
-                event_names=None if events is None else tuple(events),
-                meta=dict(entry.get("meta", {})),
-            )
-        )
+        trials.append(trial_from_entry(arrays, manifest, entry, skeleton))
     return trials
+
+
+def trial_from_entry(
+    arrays: dict[str, np.ndarray],
+    manifest: dict[str, Any],
+    entry: dict[str, Any],
+    skeleton: Skeleton | dict[str, Any],
+) -> Trial:
+    """One :class:`Trial` from a trial file's arrays and its manifest entry (the npz format).
+
+    Args:
+        arrays: ``human`` (T, J, 3) and optionally ``robot``, ``robot_q``, ``events``.
+        manifest: the folder's manifest (``fps``, ``robot``, ``event_names``).
+        entry: the trial's manifest entry (``trial_id``, ``subject``, ``split``, ``meta``).
+        skeleton: the manifest's skeleton (parsed or as stored).
+    """
+    robot = manifest.get("robot")
+    events = manifest.get("event_names")
+    return Trial(
+        human=arrays["human"],
+        fps=float(manifest["fps"]),
+        skeleton=skeleton,
+        trial_id=str(entry["trial_id"]),
+        subject=str(entry.get("subject", "")),
+        split=str(entry.get("split", "train")),
+        robot_q=arrays.get("robot_q"),
+        robot=arrays.get("robot"),
+        robot_name=None if robot is None else robot.get("name"),
+        keypoint_names=None if robot is None else tuple(robot.get("keypoint_names", [])) or None,
+        events=arrays.get("events"),
+        event_names=None if events is None else tuple(events),
+        meta=dict(entry.get("meta", {})),
+    )
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
