@@ -7,6 +7,9 @@ defaults:
 
 task_name: evaluate
 seed: 0
+# torch intra-op threads for this run (null: torch's default, one per core). On a shared, loaded
+# machine 1 can beat 2 (scripts/bench_train.py measures it).
+threads: null
 ckpt: ???
 # conf/data/<name>.yaml to evaluate on; null: the dataset the model file was trained on.
 dataset: null

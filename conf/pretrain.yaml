@@ -22,6 +22,9 @@ hydra:
 
 task_name: pretrain
 seed: 0
+# torch intra-op threads for this run (null: torch's default, one per core). On a shared, loaded
+# machine 1 can beat 2 (scripts/bench_train.py measures it).
+threads: null
 # train: fit then evaluate; eval: evaluate predictor.ckpt only.
 mode: train
 robot_cond: false
@@ -42,6 +45,9 @@ eval:
   horizons: [0.5, 1.0, 1.5, 2.0]
   penetration_radius: 0.05
   shrink_grid: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+  # Nearest-neighbour reference (baselines.knn, knn_mean; see conf/train.yaml).
+  knn: true
+  knn_stride: 15
   timing_warmup: 5
   timing_runs: 20
   splits: [val, test]

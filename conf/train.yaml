@@ -23,6 +23,9 @@ hydra:
 
 task_name: train
 seed: 0
+# torch intra-op threads for this run (null: torch's default, one per core). On a shared, loaded
+# machine 1 can beat 2 (scripts/bench_train.py measures it).
+threads: null
 # Condition the refiner on the observed robot (or partner) motion. Every refiner honours it.
 robot_cond: true
 # Residual aggregation at inference: mean (the paper's default) or all.
@@ -41,6 +44,9 @@ optim:
   warmup_frac: 0.1
   # EMA of the refiner weights used for evaluation (null: off).
   ema_decay: null
+  # EMA warm-up: decay min(ema_decay, (1+t)/(ema_warmup+t)) at step t, so a short run's EMA is
+  # never near the random init (0: off). Predictor stages read predictor.train.ema_warmup (10).
+  ema_warmup: 10.0
   # Training batches used to estimate alpha (the residual scale) before training.
   alpha_batches: 8
   # Multiplies the estimated alpha (1.0 = unit-variance residuals, the paper's choice); the
@@ -58,6 +64,11 @@ eval:
   penetration_radius: 0.05
   # Shrinkage factors tried on the validation split for the "shrunk toward the mean" baseline.
   shrink_grid: [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]
+  # Nearest-neighbour reference (prediflow/knn.py): the futures of the n training windows with
+  # the closest observed human motion as n samples, and their mean (baselines.knn, knn_mean).
+  # Fitted once per evaluation on the train windows every knn_stride frames.
+  knn: true
+  knn_stride: 15
   # Inference-time protocol: 1 observation -> n predictions, warm-up, mean over runs.
   timing_warmup: 5
   timing_runs: 20

@@ -10,7 +10,11 @@ then scores with :class:`~prediflow.metrics.accumulator.MotionMetrics`:
   (exact, in the time domain);
 - ``shrink@λ``: the coarse samples shrunk toward their mean, ``x̄ + λ (x − x̄)``, for each λ of a
   grid; the caller tunes λ on the validation split (averaging residuals contracts samples too,
-  so a refiner's gain on median/worst errors must be shown beyond what shrinkage buys).
+  so a refiner's gain on median/worst errors must be shown beyond what shrinkage buys);
+- ``knn`` (when a :class:`~prediflow.knn.KNNReference` is given): the futures of the N training
+  windows whose observed human motion is nearest, as N samples
+  (:func:`~prediflow.knn.knn_samples`), a non-parametric reference of what the data allow;
+- ``knn_mean``: the mean of those N samples used as one prediction.
 
 Also reported: the residual spread of a stochastic refiner (std over its M residuals relative to
 the norm of their mean) and inference time (1 observation -> N predictions, warm-up, mean of runs).
@@ -25,6 +29,7 @@ from typing import Any
 import torch
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from prediflow.knn import KNNReference, knn_samples
 from prediflow.metrics.accumulator import MotionMetrics
 from prediflow.metrics.timing import time_inference
 from prediflow.pipeline import PrediFlow
@@ -60,6 +65,7 @@ def evaluate_split(
     penetration_radius: float = 0.05,
     robot_links: list[tuple[int, int]] | None = None,
     shrink_grid: Sequence[float] = (),
+    knn: KNNReference | None = None,
     seed: int = 0,
     batch_size: int = 8,
     progress: bool = True,
@@ -73,11 +79,14 @@ def evaluate_split(
         n, m, agg: N coarse predictions, M residuals, aggregation.
         robot_links: robot link segments for the penetration rate (``None``: not computed).
         shrink_grid: shrinkage factors λ to score.
+        knn: a fitted nearest-neighbour reference (fit it once per data module, on its train
+            split); scores ``knn`` (N neighbours' futures) and ``knn_mean``. ``None``: skipped.
         seed: seed of the sampling noise (the same for every run, so runs are comparable).
         batch_size: windows per forward pass.
 
     Returns:
-        ``{"model": {...}, "predictor": {...}, "sample_mean": {...}, "shrink@λ": {...}, ...}``.
+        ``{"model": {...}, "predictor": {...}, "sample_mean": {...}, "shrink@λ": {...}, ...}``
+        (``"knn"`` and ``"knn_mean"`` with ``knn``).
     """
     model.eval()
     device = next(model.parameters()).device
@@ -93,6 +102,7 @@ def evaluate_split(
         "sample_mean",
         "last_frame",
         *[f"shrink@{lam:g}" for lam in shrink_grid],
+        *(["knn", "knn_mean"] if knn is not None else []),
     ]
     if model.refiner is None:
         names.remove("model")
@@ -137,6 +147,10 @@ def evaluate_split(
             meters["last_frame"].update(held, **upd)
             for lam in shrink_grid:
                 meters[f"shrink@{lam:g}"].update(mean + lam * (x_init - mean), **upd)
+            if knn is not None:
+                x_knn = knn_samples(knn, obs_h, n)  # (B, N, T_p, J, 3)
+                meters["knn"].update(x_knn, **upd)
+                meters["knn_mean"].update(x_knn.mean(dim=1, keepdim=True), **upd)
             refine_residuals = getattr(model.refiner, "refine_residuals", None)
             if refine_residuals is not None and m > 1 and lo < 8 * batch_size:
                 cond_h, cond_r = model.conditions(obs_h, obs_r)

@@ -19,28 +19,21 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
 import torch
 
 from prediflow.data import load_trials
 from prediflow.data.windows import fixed_windows
+from prediflow.knn import fit_reference, knn_neighbours, neighbour_futures
 from prediflow.metrics.displacement import per_window_metrics
 from prediflow.metrics.timing import device_name
 
 CHUNK = 200
 
 
-def window_features(
-    trials: list, t_obs: int, t_pred: int, stride: int
-) -> tuple[np.ndarray, torch.Tensor]:
-    """Features (W, F) and futures relative to the last observed pose (W, T_p, 3J)."""
+def test_windows(trials: list, t_obs: int, t_pred: int, stride: int) -> torch.Tensor:
+    """The human motion of every fixed-stride window of ``trials``, (W, T_o + T_p, J, 3)."""
     idx = fixed_windows(trials, t_obs + t_pred, stride)
-    hum = np.stack([trials[i].human[s : s + t_obs + t_pred] for i, s in idx])
-    hum = hum.reshape(len(idx), t_obs + t_pred, -1).astype(np.float32)  # (W, T, 3J)
-    last = hum[:, t_obs - 1 : t_obs]  # (W, 1, 3J)
-    rel = (hum[:, :t_obs] - last)[:, ::3].reshape(len(idx), -1)
-    feats = np.concatenate([rel, last[:, 0]], axis=1)
-    return feats, torch.from_numpy(hum[:, t_obs:] - last)
+    return torch.stack([torch.from_numpy(trials[i].human[s : s + t_obs + t_pred]) for i, s in idx])
 
 
 def main() -> None:
@@ -54,33 +47,27 @@ def main() -> None:
     trials = load_trials(args.data)
     train = [t for t in trials if t.split == "train"]
     test = [t for t in trials if t.split == "test"]
-    f_tr, y_tr = window_features(train, args.t_obs, args.t_pred, args.stride)
-    f_te, y_te = window_features(test, args.t_obs, args.t_pred, 30)
-    mu, sd = f_tr.mean(0), f_tr.std(0) + 1e-6
-    a, b = torch.from_numpy((f_tr - mu) / sd), torch.from_numpy((f_te - mu) / sd)
-    print(f"{args.data}: {len(f_tr)} training windows, {len(f_te)} test windows (stride 30)")
+    ref = fit_reference(train, args.t_obs, args.t_pred, args.stride)
+    hum = test_windows(test, args.t_obs, args.t_pred, 30)  # (W, T, J, 3)
+    obs, truth = hum[:, : args.t_obs], hum[:, args.t_obs :]
+    print(f"{args.data}: {ref.n_windows} training windows, {len(hum)} test windows (stride 30)")
     print(f"machine: {device_name(torch.device('cpu'))}, torch {torch.__version__}")
-    const = per_window_metrics(
-        torch.zeros_like(y_te)[:, None].unflatten(-1, (-1, 3)), y_te.unflatten(-1, (-1, 3))
-    )
+    held = obs[:, -1:].expand_as(truth)[:, None]  # (W, 1, T_p, J, 3)
+    const = per_window_metrics(held, truth)
     print(f"constant pose: ADE {const['ade_best'].mean():.4f}  FDE {const['fde_best'].mean():.4f}")
     print("shrink   ADE best  ADE median   FDE best  FDE median")
-    starts = range(0, len(b), CHUNK)  # test windows per distance computation
-    neighbours = [
-        torch.cdist(b[c : c + CHUNK], a).topk(args.k, largest=False).indices for c in starts
-    ]
+    starts = range(0, len(hum), CHUNK)  # test windows per distance computation
+    neighbours = [knn_neighbours(ref, obs[c : c + CHUNK], args.k)[1] for c in starts]
     keys = ("ade_best", "ade_median", "fde_best", "fde_median")
     for s in (1.0, 0.7, 0.5, 0.3, 0.0):
         sums = dict.fromkeys(keys, 0.0)
         for c, nn in zip(starts, neighbours, strict=True):
-            samp = y_tr[nn]  # (w, K, T_p, 3J)
+            samp = neighbour_futures(ref, nn, obs[c : c + CHUNK, -1])  # (w, K, T_p, J, 3)
             mean = samp.mean(1, keepdim=True)
-            samp = mean + s * (samp - mean)
-            truth = y_te[c : c + CHUNK]  # (w, T_p, 3J)
-            m = per_window_metrics(samp.unflatten(-1, (-1, 3)), truth.unflatten(-1, (-1, 3)))
+            m = per_window_metrics(mean + s * (samp - mean), truth[c : c + CHUNK])
             for k in keys:
                 sums[k] += m[k].sum().item()
-        print(f"{s:6.1f}   " + "   ".join(f"{sums[k] / len(b):8.4f}" for k in keys))
+        print(f"{s:6.1f}   " + "   ".join(f"{sums[k] / len(hum):8.4f}" for k in keys))
 
 
 if __name__ == "__main__":

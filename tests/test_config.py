@@ -65,3 +65,22 @@ def test_bad_configs_fail_early(overrides: list[str], message: str, tmp_path) ->
     cfg = compose_cfg("train", [*tiny_overrides(tmp_path, tmp_path / "c"), *overrides])
     with pytest.raises(ValueError, match=message):
         check_run_config(cfg)
+
+
+def test_threads_setting_is_applied_and_checked() -> None:
+    import torch
+    from omegaconf import OmegaConf
+
+    from prediflow.tasks.common import apply_threads
+
+    before = torch.get_num_threads()
+    try:
+        apply_threads(OmegaConf.create({"threads": 1}))
+        assert torch.get_num_threads() == 1
+        apply_threads(OmegaConf.create({"threads": None}))  # leaves it alone
+        assert torch.get_num_threads() == 1
+        for bad in (0, -2, 1.5, True, "2"):
+            with pytest.raises(ValueError, match="threads must be a positive integer"):
+                apply_threads(OmegaConf.create({"threads": bad}))
+    finally:
+        torch.set_num_threads(before)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import pytest
 import torch
 
@@ -127,3 +129,22 @@ def test_se_transformer_adaln_identity_at_init_ignores_cond():
     net = SETransformer(5, 16, 3, n_heads=2, ff_dim=32, dropout=0.0, cond_dim=4)
     x = torch.randn(3, 5, 16)
     torch.testing.assert_close(net(x, torch.randn(3, 4)), net(x, torch.randn(3, 4)))
+
+
+def test_ema_warmup_forgets_the_init_after_one_step() -> None:
+    from prediflow.lit.schedule import ema_decay_at, ema_update
+
+    assert ema_decay_at(0, 0.999, 10.0) == pytest.approx(0.1)
+    assert ema_decay_at(10_000, 0.999, 10.0) == 0.999
+    assert ema_decay_at(5, 0.999, 0.0) == 0.999
+    init, trained = torch.nn.Linear(3, 3), torch.nn.Linear(3, 3)
+    for warmup, bound in ((10.0, 0.2), (0.0, None)):
+        ema = copy.deepcopy(init)
+        ema_update(ema, trained, ema_decay_at(0, 0.999, warmup))
+        with torch.no_grad():
+            diff = (ema.weight - trained.weight).norm() / (init.weight - trained.weight).norm()
+        gap = float(diff)
+        if bound is None:
+            assert gap > 0.99  # without warm-up the EMA is still the init
+        else:
+            assert gap == pytest.approx(0.1, rel=1e-4) and gap < bound

@@ -445,3 +445,55 @@ def test_predictor_runs_without_train_mode_get_the_default_route(tmp_path: Path)
     runs = load_runs(tmp_path)
     assert {r.config["train_mode"] for r in runs} == {"distill"}
     assert [g.name for g in group_runs(runs)] == ["SwiftDiff"]
+
+
+def test_knn_reference_rows(tmp_path: Path) -> None:
+    """The kNN reference rows sit with the baselines, once per K, and are never bold."""
+    knn = bmw(((0.10, 0.19, 0.53),) * 4, k=50, stride=15)
+    knn_mean = bmw(((0.156,) * 3,) * 4, k=50)
+    write_run(
+        tmp_path,
+        "0",
+        CFG,
+        bmw(PREDIFLOW),
+        baselines={
+            "predictor": bmw(SWIFTDIFF),
+            "last_frame": bmw(((0.178,) * 3,) * 4),
+            "sample_mean": bmw(((0.3,) * 3,) * 4),
+            "knn": {**knn, "val": knn},
+            "knn_mean": {**knn_mean, "val": knn_mean},
+        },
+    )
+    # The same K from a predictor-only run: no second pair of rows; another K: a second pair.
+    pred = {**CFG, "refiner": "none"}
+    write_run(tmp_path, "1", pred, bmw(SWIFTDIFF), baselines={"knn": knn, "knn_mean": knn_mean})
+    other_k = bmw(((0.12, 0.2, 0.4),) * 4, k=10, stride=15)
+    write_run(tmp_path, "2", {**pred, "n": 10}, bmw(SWIFTDIFF), baselines={"knn": other_k})
+    comp = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)))}["comparison"]
+    labels = [r.label for r in comp.rows]
+    assert labels[labels.index("Constant pose (last observed frame held)") + 1 :][:4] == [
+        "kNN reference (K=50 nearest training futures)",
+        "kNN reference mean (of the K=50 futures)",
+        "kNN reference (K=10 nearest training futures)",
+        "SwiftDiff sample mean",
+    ]
+    row = comp.rows[labels.index("kNN reference (K=50 nearest training futures)")]
+    assert [v.mean for v in row.cells[1].values] == [0.10, 0.19, 0.53]
+    assert row.cells[0].values == (None,)  # no inference time
+    # Lowest ADE-B is the reference's 0.10, but the bold goes to the best model (0.159).
+    assert not any(row.cells[1].bold) and not row.compare
+    best = comp.rows[labels.index("SwiftDiff + PrediFlow")]
+    assert best.cells[1].bold[0]
+    assert "kNN reference:" in comp.note and "Baseline rows" in comp.note
+    md = to_markdown([comp])
+    assert "| kNN reference mean (of the K=50 futures) | – | 0.156 / 0.156 / 0.156 |" in md
+    assert "kNN reference (K=50 nearest training futures)" in to_latex([comp])
+    # The val split has no baseline rows (the baselines' val numbers stay nested).
+    val = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)), split="val")}
+    assert not any("kNN" in r.label for r in val["comparison"].rows)
+
+
+def test_old_runs_without_knn_have_no_knn_rows(sweep: Path) -> None:
+    comp = {i.key: i for i in build_tables(group_runs(load_runs(sweep)))}["comparison"]
+    assert not any("kNN" in r.label for r in comp.rows)
+    assert "kNN" not in comp.note

@@ -51,7 +51,14 @@ def test_train_evaluate_and_reload(tmp_path, cache_dir) -> None:
     assert set(on_disk["timing"]) >= {"predictor_s", "refiner_s", "total_s", "device"}
     assert on_disk["config"] == {**on_disk["config"], "refiner": "flow", "robot_cond": True}
     assert on_disk["alpha"] > 0
-    assert set(on_disk["baselines"]) == {"predictor", "sample_mean", "last_frame", "shrink"}
+    assert set(on_disk["baselines"]) == {
+        "predictor",
+        "sample_mean",
+        "last_frame",
+        "shrink",
+        "knn",
+        "knn_mean",
+    }
     held = on_disk["baselines"]["last_frame"]
     assert held["ade_best"] == pytest.approx(held["ade_worst"])  # one deterministic sample
     # group (event type) metrics exist for the simulator's labels

@@ -15,7 +15,7 @@ import lightning as L
 import torch
 from torch import Tensor, nn
 
-from prediflow.lit.schedule import ema_update, warmup_cosine_optimizer
+from prediflow.lit.schedule import ema_decay_at, ema_update, warmup_cosine_optimizer
 from prediflow.pipeline import flatten_poses
 
 
@@ -26,6 +26,7 @@ class PredictorModule(L.LightningModule):
         trainee: module with ``loss(x_full)``; its trainable parameters are optimised.
         lr, weight_decay, warmup_frac: optimiser and schedule.
         ema_decay: EMA decay of ``ema_target`` (``None``: off).
+        ema_warmup: EMA warm-up constant (:func:`~prediflow.lit.schedule.ema_decay_at`; 0: off).
         ema_target: the sub-module whose EMA is kept (default: ``trainee``), e.g. the student of a
             distiller.
         hparams: resolved config saved into checkpoints.
@@ -38,6 +39,7 @@ class PredictorModule(L.LightningModule):
         weight_decay: float = 0.0,
         warmup_frac: float = 0.05,
         ema_decay: float | None = 0.995,
+        ema_warmup: float = 10.0,
         ema_target: nn.Module | None = None,
         hparams: dict[str, Any] | None = None,
     ) -> None:
@@ -46,6 +48,7 @@ class PredictorModule(L.LightningModule):
         self.target = ema_target if ema_target is not None else trainee
         self.lr, self.weight_decay, self.warmup_frac = lr, weight_decay, warmup_frac
         self.ema_decay = ema_decay
+        self.ema_warmup = float(ema_warmup)
         self.ema = copy.deepcopy(self.target).requires_grad_(False) if ema_decay else None
         self.save_hyperparameters({"cfg": hparams or {}}, ignore=["trainee", "ema_target"])
 
@@ -69,7 +72,8 @@ class PredictorModule(L.LightningModule):
 
     def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
         if self.ema is not None:
-            ema_update(self.ema, self.target, self.ema_decay)
+            decay = ema_decay_at(self.global_step, self.ema_decay, self.ema_warmup)
+            ema_update(self.ema, self.target, decay)
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         gen = torch.Generator(device=self.device).manual_seed(batch_idx)

@@ -11,7 +11,7 @@ import torch
 from torch import Tensor, nn
 
 from prediflow.flow.path import estimate_alpha
-from prediflow.lit.schedule import ema_update, warmup_cosine_optimizer
+from prediflow.lit.schedule import ema_decay_at, ema_update, warmup_cosine_optimizer
 from prediflow.metrics.accumulator import MotionMetrics
 from prediflow.pipeline import PrediFlow, flatten_poses
 
@@ -29,6 +29,7 @@ class RefinerModule(L.LightningModule):
         model: the pipeline (its predictor must be wrapped in ``FrozenPredictor``).
         lr, weight_decay, warmup_frac: AdamW and the warm-up + cosine schedule.
         ema_decay: EMA of the refiner weights used for validation/test (``None``: off).
+        ema_warmup: EMA warm-up constant (:func:`~prediflow.lit.schedule.ema_decay_at`; 0: off).
         alpha_batches: training batches used for α.
         alpha_scale: factor applied to the estimated α (1.0: unit-variance residuals).
         val_n, val_m, agg: sampling for the per-epoch validation metrics.
@@ -43,6 +44,7 @@ class RefinerModule(L.LightningModule):
         weight_decay: float = 0.0,
         warmup_frac: float = 0.1,
         ema_decay: float | None = None,
+        ema_warmup: float = 10.0,
         alpha_batches: int = 8,
         alpha_scale: float = 1.0,
         val_n: int = 10,
@@ -58,6 +60,7 @@ class RefinerModule(L.LightningModule):
         self.model = model
         self.lr, self.weight_decay, self.warmup_frac = lr, weight_decay, warmup_frac
         self.ema_decay = ema_decay
+        self.ema_warmup = float(ema_warmup)
         self.alpha_batches = alpha_batches
         self.alpha_scale = alpha_scale
         self.val_n, self.val_m, self.agg = val_n, val_m, agg
@@ -138,7 +141,8 @@ class RefinerModule(L.LightningModule):
 
     def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
         if self.ema is not None:
-            ema_update(self.ema, self.model.refiner, self.ema_decay)
+            decay = ema_decay_at(self.global_step, self.ema_decay, self.ema_warmup)
+            ema_update(self.ema, self.model.refiner, decay)
 
     def configure_optimizers(self) -> dict[str, Any]:
         params = [p for p in self.model.refiner.parameters() if p.requires_grad]

@@ -39,6 +39,34 @@ def replace_atomically(write: Any, path: str | Path) -> Path:
     return path
 
 
+def remove_stale_temps(folder: str | Path) -> list[Path]:
+    """Delete the temp files of :func:`replace_atomically` whose writing process is gone.
+
+    A ``kill -9`` in the middle of a write leaves ``.<name>.<pid>.tmp`` beside the target (the
+    target itself is intact). Files of live processes (a concurrent writer) are kept.
+
+    Returns:
+        The files removed.
+    """
+    removed = []
+    for tmp in Path(folder).glob(".*.tmp"):
+        pid = tmp.name.rsplit(".", 2)[-2]
+        if pid.isdigit() and not _alive(int(pid)):
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
 class SafeCheckpointIO(TorchCheckpointIO):
     """Atomic same-directory writes; ``weights_only=True`` reads with clear errors."""
 
@@ -177,6 +205,8 @@ def resume_path(dirpath: str | Path, fingerprint: str) -> Path | None:
             would mix two runs; choose another output folder or delete it).
     """
     path = Path(dirpath) / LAST
+    if Path(dirpath).is_dir():
+        remove_stale_temps(dirpath)
     if not path.is_file():
         return None
     ckpt = SafeCheckpointIO().load_checkpoint(path)

@@ -41,10 +41,31 @@ def warmup_cosine_optimizer(
     return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
 
+def ema_decay_at(step: int, decay: float, warmup: float) -> float:
+    """EMA decay at optimiser ``step`` (0-based) with warm-up: ``min(decay, (1+t)/(warmup+t))``.
+
+    Without warm-up the EMA of a short run still holds ``decay**steps`` of the random init
+    (0.995**384 = 15 % after 12 CPU epochs of 32 steps); with it the EMA starts as an average of
+    the first iterates and reaches ``decay`` after about ``warmup / (1 - decay)`` steps. The
+    formula is the warm-up of TensorFlow's ``ExponentialMovingAverage(num_updates=...)``.
+    ``warmup <= 0`` turns it off.
+    """
+    if warmup <= 0:
+        return decay
+    return min(decay, (1.0 + step) / (warmup + step))
+
+
 @torch.no_grad()
 def ema_update(ema: nn.Module, model: nn.Module, decay: float) -> None:
-    """``ema ← decay·ema + (1 − decay)·model`` for parameters; buffers are copied."""
-    for e, p in zip(ema.parameters(), model.parameters(), strict=True):
-        e.lerp_(p, 1.0 - decay)
+    """``ema ← decay·ema + (1 − decay)·model`` for parameters; buffers are copied.
+
+    One multi-tensor ``lerp`` over all parameters (the per-tensor loop cost a few % of a CPU
+    step; ``scripts/bench_train.py``).
+    """
+    e_params, m_params = list(ema.parameters()), list(model.parameters())
+    if len(e_params) != len(m_params):
+        raise ValueError(f"EMA has {len(e_params)} parameters, the model {len(m_params)}")
+    if e_params:
+        torch._foreach_lerp_(e_params, m_params, 1.0 - decay)
     for e, b in zip(ema.buffers(), model.buffers(), strict=True):
         e.copy_(b)

@@ -1,7 +1,9 @@
 """Command line: ``python -m prediflow.report <multirun dir> [--out DIR] [--format md,tex,csv]``.
 
-Writes ``tables.md`` / ``tables.tex`` / ``tables.csv`` (the formats asked for) and ``horizon.png``
-into ``--out`` (default: the run directory) and prints the Markdown tables to stdout. With
+Writes ``tables.md`` / ``tables.tex`` / ``tables.csv`` (the formats asked for), ``horizon.png`` and
+``learning_curves.png`` (every run's validation curve from its CSV log) into ``--out`` (default:
+the run directory), prints the Markdown tables to stdout and one convergence line per run to the
+log (stderr). With
 ``--readme FILE`` the Markdown tables also replace the block between ``<!-- report:begin -->``
 and ``<!-- report:end -->`` in FILE (e.g. README.md), with the command that produced them.
 """
@@ -14,7 +16,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from prediflow.report.runs import MetricsFileError, group_runs, load_runs
+from prediflow.report.curves import learning_curves, verdict_line
+from prediflow.report.runs import MetricsFileError, RunGroup, group_runs, load_runs
 from prediflow.report.tables import build_tables, to_csv, to_latex, to_markdown
 
 log = logging.getLogger("prediflow.report")
@@ -45,6 +48,25 @@ def replace_block(text: str, body: str) -> str:
     return f"{head}{BEGIN}\n{body.rstrip()}\n{END}{tail}"
 
 
+def report_convergence(groups: Sequence[RunGroup], png: Path | None) -> Path | None:
+    """Log one convergence line per run and, unless ``png`` is None, plot the learning curves.
+
+    Returns:
+        The PNG written, or None.
+    """
+    entries = learning_curves(groups)
+    for entry in entries:
+        log.info("convergence: %s", verdict_line(entry.label, entry.verdict))
+    if png is None:
+        return None
+    from prediflow.report.plots import plot_learning_curves  # matplotlib only when plotting
+
+    written = plot_learning_curves(entries, png)
+    if written is not None:
+        log.info("wrote %s", written)
+    return written
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse the command line."""
     p = argparse.ArgumentParser(
@@ -66,7 +88,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--robot-cond", type=_bool, default=True, help="Table I robot_cond (default true)"
     )
     p.add_argument("--agg", default="mean", choices=("mean", "all"), help="Table I aggregation")
-    p.add_argument("--no-plot", action="store_true", help="do not write horizon.png")
+    p.add_argument(
+        "--no-plot", action="store_true", help="do not write horizon.png or learning_curves.png"
+    )
     p.add_argument(
         "--readme",
         type=Path,
@@ -108,6 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         png = plot_horizon(groups, out / "horizon.png", split=args.split)
         if png is not None:
             log.info("wrote %s", png)
+    report_convergence(groups, None if args.no_plot else out / "learning_curves.png")
     markdown = to_markdown(items)
     if args.readme is not None:
         command = "python -m prediflow.report " + " ".join(

@@ -1,4 +1,4 @@
-"""Error-vs-horizon plot from the horizon keys of run groups.
+"""Error-vs-horizon plot from the horizon keys of run groups; learning curves of runs.
 
 Uses ``matplotlib.figure.Figure`` directly (no pyplot, so no global figure state and no backend
 switch: ``savefig`` renders with Agg).
@@ -10,8 +10,10 @@ import logging
 from collections.abc import Sequence
 from pathlib import Path
 
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from prediflow.report.curves import REFINER_METRIC, CurveEntry
 from prediflow.report.runs import RunGroup
 from prediflow.report.tables import METRIC_LABELS, METRICS, horizon_keys
 
@@ -84,3 +86,69 @@ def plot_horizon(
     out_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_path, dpi=120)
     return out_path
+
+
+CURVE_LABELS = {
+    REFINER_METRIC: "val median ADE (m)",
+    "val/loss": "val loss (predictor's training loss)",
+}
+
+
+def plot_learning_curves(entries: Sequence[CurveEntry], out_path: str | Path) -> Path | None:
+    """Plot every run's validation curve, one panel per metric, one line per run.
+
+    x is optimiser steps taken, y the metric the run is judged on (val median ADE in m for
+    refiner runs, val loss for predictor runs). The grey span is the plateau window (the last
+    quarter of training; one span per distinct run length); a star marks where a run at its
+    plateau flattened (``plateau_step``), a cross the last point of a run still improving.
+
+    Args:
+        entries: the runs (:func:`prediflow.report.curves.learning_curves`).
+        out_path: the PNG to write.
+
+    Returns:
+        ``out_path``, or None (nothing written) if no run has a curve.
+    """
+    drawn = [e for e in entries if e.curve is not None and e.curve.steps]
+    if not drawn:
+        log.info("no run has a validation curve in a CSV log; learning curves skipped")
+        return None
+    metrics = sorted({e.curve.metric for e in drawn}, key=lambda m: (m != REFINER_METRIC, m))
+    most = max(sum(e.curve.metric == m for e in drawn) for m in metrics)
+    fig = Figure(figsize=(6.0 * len(metrics), 3.6 + 0.17 * most), layout="constrained")
+    axes = fig.subplots(1, len(metrics), squeeze=False)[0]
+    for ax, metric in zip(axes, metrics, strict=True):
+        mine = [e for e in drawn if e.curve.metric == metric]
+        windows = {tuple(e.verdict["window_steps"]) for e in mine if e.verdict.get("window_steps")}
+        for start, end in windows:  # runs of one length share their window: shade it once
+            ax.axvspan(start, end, color="0.5", alpha=0.12, lw=0)
+        for i, entry in enumerate(mine):
+            color, ls = f"C{i % 10}", ("-", "--", ":", "-.")[i // 10 % 4]
+            _draw_curve(ax, entry, color, ls)
+        ax.set_xlabel("optimiser steps")
+        ax.set_ylabel(CURVE_LABELS.get(metric, metric))
+        ax.set_title(f"{metric}: grey = last quarter, star = plateau, X = no plateau", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16))
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_path, dpi=120)
+    return out_path
+
+
+def _draw_curve(ax: Axes, entry: CurveEntry, color: str, ls: str) -> None:
+    """One run's line and its verdict marker."""
+    curve, verdict = entry.curve, entry.verdict
+    x, y = curve.steps, curve.values
+    if verdict.get("plateau"):
+        tag = f"plateau from step {verdict.get('plateau_step'):g}"
+    elif verdict.get("reason"):
+        tag = "undecided"
+    else:
+        tag = f"still improving ({100 * (verdict.get('rel_change') or 0.0):+.1f} %)"
+    ax.plot(x, y, ls, color=color, marker="o", ms=3, label=f"{entry.label}: {tag}")
+    at = verdict.get("plateau_step") if verdict.get("plateau") else None
+    if at is not None and at in x:
+        ax.plot([at], [y[x.index(at)]], "*", color=color, ms=12, mec="black", mew=0.6)
+    elif not verdict.get("plateau"):
+        ax.plot([x[-1]], [y[-1]], "X", color=color, ms=8, mec="black", mew=0.6)

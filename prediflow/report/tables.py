@@ -5,7 +5,8 @@ Tables (see ``docs/report.md``):
 - ``improvement`` (Table I): the predictor, the chosen refiner (flow + robot + mean by default)
   and the percentage of improvement ``(pred - ref) / pred * 100`` per metric and B/M/W.
 - ``comparison`` (Table II): every predictor and refiner with its inference time, plus the
-  predictor-only baselines "sample mean" and "shrunk toward mean" when runs report them.
+  predictor-only baselines "sample mean" and "shrunk toward mean", the constant pose and the
+  kNN reference (its K samples and their mean, never bold) when runs report them.
 - ``aggregation`` (Table III): mean vs all residual aggregation for the flow refiner.
 - ``events``: median ADE / FDE per event type (``<split>/group/<event>/<metric>`` keys).
 - ``horizon``: B/M/W error at each horizon (``<split>/<metric>_<h>s_<best|median|worst>`` keys).
@@ -300,6 +301,7 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
     # Predictors without their own run, and the predictor-only baselines, from baselines blocks.
     seen = {_cfg(g, "predictor") for g in preds}
     base_rows: list[Row] = []
+    knn_rows: list[Row] = []
     if split == "test":
         for g in refs:
             pred = _cfg(g, "predictor")
@@ -326,6 +328,8 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
                     )
                 )
                 break
+        knn_rows = _knn_rows([*refs, *preds])
+        base_rows.extend(knn_rows)
         done: set[object] = set()
         for g in [*refs, *preds]:
             pred = _cfg(g, "predictor")
@@ -355,12 +359,57 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
             )
         )
     table.bold_best()
-    if base_rows:
-        table.note = (
+    notes = []
+    if len(base_rows) > len(knn_rows):
+        notes.append(
             "Baseline rows use the predictor's samples only; their inference time "
             "is about the predictor's."
         )
+    if knn_rows:
+        notes.append(
+            "kNN reference: the futures of the K training windows with the closest observed "
+            "human motion (standardised features) as K samples, and their mean; a reference of "
+            "what the data allow, not a competitor (never bold)."
+        )
+    table.note = " ".join(notes)
     return table
+
+
+def _knn_rows(groups: Sequence[RunGroup]) -> list[Row]:
+    """The kNN reference rows (its K samples, then their mean), once per distinct K.
+
+    The reference depends on the data and K only, not on the predictor: the first run reporting
+    ``baselines/knn/`` for a K gives its rows. Runs written before the reference have none.
+    """
+    rows: list[Row] = []
+    seen: set[object] = set()
+    for g in groups:
+        get = _getter(g, "baselines/knn/")
+        if not _has_bmw(get):
+            continue
+        k = get("k")
+        key = None if k is None else k.mean
+        if key in seen:
+            continue
+        seen.add(key)
+        tag = "" if k is None else f"K={k.mean:g} "
+        rows.append(
+            Row(
+                f"kNN reference ({tag}nearest training futures)",
+                [Cell((None,)), *_bmw_cells(get)],
+                compare=False,
+            )
+        )
+        mean_get = _getter(g, "baselines/knn_mean/")
+        if _has_bmw(mean_get):
+            rows.append(
+                Row(
+                    f"kNN reference mean (of the {tag}futures)",
+                    [Cell((None,)), *_bmw_cells(mean_get)],
+                    compare=False,
+                )
+            )
+    return rows
 
 
 def table_aggregation(groups: Sequence[RunGroup], split: str = "test") -> Item:

@@ -26,6 +26,18 @@ def build_callbacks(cfg: DictConfig) -> list[Any]:
     return [instantiate(v) for v in ccfg.values() if v is not None and "_target_" in v]
 
 
+def apply_threads(cfg: DictConfig) -> None:
+    """Set torch's intra-op thread count from ``cfg.threads`` (``None``: leave torch's default)."""
+    import torch
+
+    threads = cfg.get("threads")
+    if threads is None:
+        return
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads must be a positive integer or null, got {threads!r}")
+    torch.set_num_threads(threads)
+
+
 def reseed(seed: int, dm: Any | None = None) -> None:
     """Seed every global generator and the data module's augmentation generator.
 

@@ -24,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from prediflow.data.catalog import conf_dir
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, load_pipeline
-from prediflow.tasks.common import write_json
+from prediflow.tasks.common import apply_threads, write_json
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +33,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Evaluate ``cfg.ckpt``; return ``(metrics, objects)``."""
     from prediflow.tasks.train import evaluate_model, run_summary
 
+    apply_threads(cfg)
     L.seed_everything(int(cfg.seed), workers=True)
     start = time.perf_counter()
     blob = load_model_file(cfg.ckpt)

@@ -42,6 +42,7 @@ from prediflow.tasks.build import (
     training_recipe,
 )
 from prediflow.tasks.common import (
+    apply_threads,
     build_callbacks,
     build_loggers,
     close_loggers,
@@ -110,6 +111,7 @@ def fit_stage(
         weight_decay=float(tcfg.get("weight_decay", 0.0)),
         warmup_frac=float(tcfg.get("warmup_frac", 0.05)),
         ema_decay=tcfg.get("ema_decay"),
+        ema_warmup=float(tcfg.get("ema_warmup", 10.0)),
         ema_target=ema_target,
         hparams={"predictor_train": tcfg},
     )
@@ -350,6 +352,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """
     from prediflow.tasks.train import evaluate_model, run_summary, setup_data
 
+    apply_threads(cfg)
     L.seed_everything(int(cfg.seed), workers=True)
     out_dir = Path(cfg.paths.output_dir)
     start = time.perf_counter()
@@ -411,6 +414,10 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         metrics["config"]["train_mode"] = str(cfg.predictor.train.get("mode", "data"))
         metrics["config"]["prediction"] = diffusion_prediction(cfg.predictor)
         metrics["wall_s"] = time.perf_counter() - start
+        if cfg.mode == "train":  # val/loss: the predictor module logs no val ADE
+            from prediflow.report.curves import PREDICTOR_METRIC, run_convergence
+
+            metrics["convergence"] = run_convergence(out_dir, PREDICTOR_METRIC)
     write_json(out_dir / "metrics.json", metrics)
     close_loggers(loggers)
     return metrics, {"datamodule": dm, "model": model}

@@ -35,6 +35,7 @@ from prediflow.tasks.build import (
     plain,
 )
 from prediflow.tasks.common import (
+    apply_threads,
     build_callbacks,
     build_loggers,
     close_loggers,
@@ -57,9 +58,22 @@ def setup_data(cfg: DictConfig) -> Any:
 def evaluate_model(
     cfg: DictConfig, model: PrediFlow, dm: Any, n: int, m: int, agg: str
 ) -> dict[str, Any]:
-    """Evaluate on val and test, tune the shrinkage baseline on val, time the pipeline."""
+    """Evaluate on val and test, tune the shrinkage baseline on val, time the pipeline.
+
+    With ``eval.knn`` (default true; model files saved before the key lack it) the
+    nearest-neighbour reference is fitted once on the train split (windows every
+    ``eval.knn_stride`` frames) and scored on every split as ``baselines.knn`` (K = n samples,
+    with ``k`` and ``stride``) and ``baselines.knn_mean``.
+    """
+    from prediflow.knn import DEFAULT_STRIDE, move_reference, reference_from_datamodule
+
     ev = cfg.eval
     links = dm.robot_links
+    knn = None
+    if bool(ev.get("knn", True)):
+        stride = int(ev.get("knn_stride", DEFAULT_STRIDE))
+        knn = reference_from_datamodule(dm, stride)
+        knn = move_reference(knn, next(model.parameters()).device)
     kwargs = dict(
         n=n,
         m=m,
@@ -68,6 +82,7 @@ def evaluate_model(
         penetration_radius=float(ev.penetration_radius),
         robot_links=links,
         shrink_grid=tuple(ev.shrink_grid),
+        knn=knn,
         seed=int(cfg.seed),
     )
     results: dict[str, Any] = {}
@@ -85,6 +100,9 @@ def evaluate_model(
             baselines.setdefault("shrink", {})[split] = dict(
                 res[f"shrink@{lam:g}"], shrink_factor=lam
             )
+        if knn is not None:
+            baselines.setdefault("knn", {})[split] = dict(res["knn"], k=n, stride=knn.stride)
+            baselines.setdefault("knn_mean", {})[split] = dict(res["knn_mean"], k=n)
     # Flatten the test baselines to the schema of docs/report.md (the val ones stay nested).
     results["baselines"] = {
         k: dict(v.get("test", {}), val=v.get("val")) for k, v in baselines.items()
@@ -113,6 +131,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         ``(metrics, objects)``: the content of ``metrics.json`` and the built objects.
     """
     check_run_config(cfg)
+    apply_threads(cfg)
     L.seed_everything(int(cfg.seed), workers=True)
     out_dir = Path(cfg.paths.output_dir)
     start = time.perf_counter()
@@ -147,6 +166,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             weight_decay=float(cfg.optim.weight_decay),
             warmup_frac=float(cfg.optim.warmup_frac),
             ema_decay=cfg.optim.ema_decay,
+            ema_warmup=float(cfg.optim.get("ema_warmup", 10.0)),
             alpha_batches=int(cfg.optim.alpha_batches),
             alpha_scale=float(cfg.optim.get("alpha_scale", 1.0)),
             val_n=int(cfg.eval.val_n),
@@ -196,6 +216,10 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     alpha = getattr(eval_model.refiner, "alpha", None)
     if alpha is not None:
         metrics["alpha"] = float(alpha)
+    if refiner is not None:  # the refiner's val curve (a refiner=none run trains nothing here)
+        from prediflow.report.curves import REFINER_METRIC, run_convergence
+
+        metrics["convergence"] = run_convergence(out_dir, REFINER_METRIC)
     write_json(out_dir / "metrics.json", metrics)
     for lg in loggers:
         lg.log_metrics({f"test/{k}": v for k, v in metrics["test"].items()})

@@ -111,3 +111,37 @@ def test_killed_sweep_resumes_without_redoing_finished_jobs(tmp_path) -> None:
     assert json.loads((job0 / "metrics.json").read_text())["test"] == before["test"]
     (job1,) = sweep.glob("1_*")
     assert (job1 / "metrics.json").is_file()
+
+
+@pytest.mark.slow
+def test_kill_9_mid_predictor_training_resumes_the_stage(tmp_path) -> None:
+    """A cold-cache predictor training (pretrain.py) killed after an epoch picks up there."""
+    args = [
+        "predictor=transfusion",
+        "experiment=tiny",
+        "size.transfusion.max_epochs=6",
+        "data.samples_per_epoch=320",
+    ]
+
+    def pretrain(run: Path, cache: Path) -> subprocess.Popen:
+        return subprocess.Popen(
+            [sys.executable, "pretrain.py", *args, f"hydra.run.dir={run}"],
+            cwd=ROOT,
+            env=env_for(cache),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+
+    reference = tmp_path / "ref"
+    finish(pretrain(reference, tmp_path / "cache_ref"))
+    cut = tmp_path / "cut"
+    proc = pretrain(cut, tmp_path / "cache_cut")
+    kill_when(proc, lambda: (saved_epoch(cut) or 0) >= 1)
+    epoch = saved_epoch(cut)
+    out = finish(pretrain(cut, tmp_path / "cache_cut"))
+    if epoch is not None and epoch < 5:
+        assert "resuming predictor training from" in out
+    ref = json.loads((reference / "metrics.json").read_text())
+    got = json.loads((cut / "metrics.json").read_text())
+    assert got["test"] == ref["test"]

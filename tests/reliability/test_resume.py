@@ -140,3 +140,23 @@ def test_truncated_cached_predictor_is_trained_again(tmp_path, caplog) -> None:
     from prediflow.lit.checkpoints import load_model_file
 
     assert load_model_file(entry)["kind"] == "predictor"
+
+
+def test_temp_files_of_killed_writers_are_swept_at_the_next_start(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    from prediflow.lit.resume import remove_stale_temps
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    stale = tmp_path / f".last.ckpt.{dead.stdout.strip()}.tmp"
+    live = tmp_path / f".last.ckpt.{__import__('os').getpid()}.tmp"
+    stale.write_bytes(b"half")
+    live.write_bytes(b"in progress")
+    assert remove_stale_temps(tmp_path) == [stale]
+    assert not stale.exists() and live.exists()
