@@ -10,12 +10,14 @@ CPU recipe can choose from:
 - ``fused``: AdamW ``fused=True`` and the multi-tensor EMA;
 - ``bf16``: ``foreach`` under ``torch.autocast("cpu", torch.bfloat16)``;
 - ``no_coarse`` (refiner): the coarse prediction drawn once instead of every step, i.e. the share
-  of a step spent in the frozen predictor.
+  of a step spent in the frozen predictor;
+- ``bank`` (``distill``: SwiftDiff distilled from a 20-step TransFusion): the student trains on a
+  teacher-target bank built once, instead of running the teacher's sampler in every step.
 
 Threads: every variant at 1 and 2 torch threads. Prints the machine, the load and a table of
 steps/s and ratios to ``base`` at the same thread count.
 
-    python scripts/bench_train.py [--steps 20] [--models refiner,transfusion,swiftdiff]
+    python scripts/bench_train.py [--steps 20] [--models refiner,transfusion,swiftdiff,distill]
 """
 
 from __future__ import annotations
@@ -103,6 +105,28 @@ def make_step(model_name: str, variant: str) -> Callable[[], None]:
                     coarse = predictor.sample(cond_h, 1)[:, 0]
             return net.loss(y, coarse, cond_h, cond_r)
 
+    elif model_name == "distill":
+        from prediflow.models.predictors.distill import Distiller, build_target_bank
+
+        shape_kw = {
+            "t_obs": s["t_obs"],
+            "t_pred": s["t_pred"],
+            "n_joints": s["n_joints"],
+            "n_coeffs": L,
+        }
+        teacher = build_net("predictor", NETS["transfusion"], **shape_kw).eval()
+        net = build_net("predictor", NETS["swiftdiff"], **shape_kw)
+        trainee = Distiller(net, teacher, stage="one_step_teacher")
+        x_full = torch.randn(BATCH, s["t_obs"] + s["t_pred"], dim)
+        if variant == "bank":  # built once, outside the timed steps (its cost is printed)
+            start = time.perf_counter()
+            bank = build_target_bank(net, teacher, "one_step_teacher", [x_full] * 4, 4 * BATCH)
+            print(f"  target bank of {len(bank)} windows: {time.perf_counter() - start:.1f} s")
+            trainee.use_bank(bank)
+
+        def loss_fn() -> torch.Tensor:
+            return trainee.loss(x_full)
+
     else:
         net = build_net(
             "predictor",
@@ -143,6 +167,9 @@ VARIANTS = {
     "refiner": ("base", "foreach", "fused", "bf16", "no_coarse"),
     "transfusion": ("base", "foreach", "fused", "bf16"),
     "swiftdiff": ("base", "foreach", "fused", "bf16"),
+    # SwiftDiff distilled from a 20-step TransFusion: the teacher's sampler inside every step
+    # (base) against a teacher-target bank built once (bank).
+    "distill": ("base", "bank"),
 }
 
 
@@ -165,7 +192,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=10, help="steps per variant per round")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--models", default="refiner,transfusion,swiftdiff")
+    ap.add_argument("--models", default="refiner,transfusion,swiftdiff,distill")
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     args = ap.parse_args()

@@ -30,8 +30,13 @@ train:
   lr: ${size.swiftdiff.lr}
   warmup_frac: 0.01
   ema_decay: 0.995
+  # Teacher-target bank (windows): run the teacher once on this many augmented training windows
+  # and train the student on those (condition, noise, target) triples, instead of running the
+  # teacher's sampler inside every student step (Luhman & Luhman 2021). null: off.
+  target_bank: null
   one_step:
     max_epochs: ${size.swiftdiff.one_step_epochs}
     lr: 1.0e-4
     warmup_frac: 0.01
     ema_decay: 0.995
+    target_bank: null

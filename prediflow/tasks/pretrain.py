@@ -15,17 +15,20 @@ Training styles (``predictor.train.mode``):
 from __future__ import annotations
 
 import copy
+import itertools
 import logging
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import lightning as L
+import torch
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
 from omegaconf import DictConfig, OmegaConf
-from torch import nn
+from torch import Tensor, nn
 
 from prediflow.data.cachefs import cache_lock
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, save_model_file
@@ -184,6 +187,7 @@ def train_predictor(
     if not tcfg.get("two_stage", True):
         # One stage: the student's one-step x0 matches the teacher's DDIM sample directly.
         trainee = Distiller(student, FrozenPredictor(teacher), stage="one_step_teacher")
+        attach_target_bank(trainee, tcfg, cfg, dm)
         trained = fit_stage(
             cfg,
             dm,
@@ -213,6 +217,7 @@ def train_predictor(
         pcfg["teacher"],
     )
     trainee = Distiller(student, FrozenPredictor(one_step), stage="student")
+    attach_target_bank(trainee, tcfg, cfg, dm)
     trained = fit_stage(
         cfg,
         dm,
@@ -225,6 +230,38 @@ def train_predictor(
     )
     student.load_state_dict(trained.state_dict())
     return student
+
+
+def augmented_windows(dm: Any, batch_size: int) -> Iterator[Tensor]:
+    """Flat training windows (B, T, 3J), epoch after epoch, augmented as the training sees them."""
+    from prediflow.ops.transforms import augment
+    from prediflow.pipeline import flatten_poses
+
+    for epoch in itertools.count():
+        ds = dm.train_dataset(epoch)
+        for lo in range(0, len(ds), batch_size):
+            human = torch.stack([ds[i]["human"] for i in range(lo, min(lo + batch_size, len(ds)))])
+            if dm.augment_p:
+                human, _ = augment(human, None, generator=dm.generator, **dm.augment_p)
+            yield flatten_poses(human)
+
+
+def attach_target_bank(trainee: nn.Module, tcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> None:
+    """Give a distillation stage a teacher-target bank if ``tcfg.target_bank`` (windows) is set.
+
+    The bank is drawn from the run's seed, so a resumed stage rebuilds the same one.
+    """
+    from prediflow.models.predictors.distill import build_target_bank
+
+    size = tcfg.get("target_bank")
+    if not size:
+        return
+    reseed(int(cfg.seed), dm)
+    start = time.perf_counter()
+    windows = augmented_windows(dm, int(tcfg.get("batch_size") or dm.batch_size))
+    bank = build_target_bank(trainee.student, trainee.teacher, trainee.stage, windows, int(size))
+    trainee.use_bank(bank)
+    log.info("teacher-target bank: %d windows in %.1f s", len(bank), time.perf_counter() - start)
 
 
 def _distil(
@@ -240,6 +277,7 @@ def _distil(
 
     student.requires_grad_(True)
     trainee = Distiller(student, FrozenPredictor(teacher), stage=stage)
+    attach_target_bank(trainee, tcfg, cfg, dm)
     trained = fit_stage(cfg, dm, trainee, tcfg, out_dir, ema_target=student)
     student.load_state_dict(trained.state_dict())
     return student

@@ -26,6 +26,8 @@ teacher is unwrapped. Teachers should be in eval mode (dropout); :class:`Distill
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -42,6 +44,38 @@ def _start_noise(cond: Tensor, generator: torch.Generator | None) -> Tensor:
     return torch.randn(
         (B, 1, L, D), generator=generator, device=cond.device, dtype=cond.dtype
     )  # (B, 1, L, D)
+
+
+def teacher_target(
+    teacher: nn.Module,
+    stage: str,
+    cond: Tensor,
+    x_T: Tensor,
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    """What the student of ``stage`` regresses onto, from the start noise ``x_T`` (no gradients).
+
+    Args:
+        teacher: the multi-step teacher (``stage="one_step_teacher"``, its DDIM sample) or the
+            one-step teacher (``stage="student"``, its one-step x0 before completion).
+        stage: ``"one_step_teacher"`` or ``"student"``.
+        cond: (B, L, D) DCT of the padded observation.
+        x_T: (B, 1, L, D) start noise.
+        generator: RNG of the multi-step teacher's completion noise.
+
+    Returns:
+        (B, 1, L, D) target.
+    """
+    teacher = _unwrap(teacher)
+    with torch.no_grad():
+        if stage == "one_step_teacher":
+            return teacher.sample_ddim(cond, 1, generator, x_T)
+        return teacher.sample_one_step(cond, 1, None, x_T, complete=False)
+
+
+def student_estimate(student: nn.Module, cond: Tensor, x_T: Tensor) -> Tensor:
+    """The student's one-step x0 from ``x_T`` before completion: (B, 1, L, D)."""
+    return student.sample_one_step(cond, 1, None, x_T, complete=False)
 
 
 def one_step_teacher_loss(
@@ -62,10 +96,8 @@ def one_step_teacher_loss(
         Scalar MSE in DCT space.
     """
     x_T = _start_noise(cond, generator)
-    with torch.no_grad():
-        target = _unwrap(multi_step_teacher).sample_ddim(cond, 1, generator, x_T)  # (B,1,L,D)
-    pred = student_teacher.sample_one_step(cond, 1, generator, x_T, complete=False)
-    return F.mse_loss(pred, target)
+    target = teacher_target(multi_step_teacher, "one_step_teacher", cond, x_T, generator)
+    return F.mse_loss(student_estimate(student_teacher, cond, x_T), target)
 
 
 def student_loss(
@@ -86,10 +118,8 @@ def student_loss(
         Scalar MSE in DCT space.
     """
     x_T = _start_noise(cond, generator)
-    with torch.no_grad():
-        target = _unwrap(one_step_teacher).sample_one_step(cond, 1, None, x_T, complete=False)
-    pred = student.sample_one_step(cond, 1, None, x_T, complete=False)
-    return F.mse_loss(pred, target)
+    target = teacher_target(one_step_teacher, "student", cond, x_T)
+    return F.mse_loss(student_estimate(student, cond, x_T), target)
 
 
 def direct_loss(
@@ -132,6 +162,84 @@ def direct_loss(
     raise ValueError(f"mode must be 'x0' or 'eps', got {mode!r}")
 
 
+class TargetBank(nn.Module):
+    """Fixed ``(condition, start noise, teacher target)`` triples, computed once.
+
+    Distilling with a bank runs the teacher once per triple instead of once per student step.
+    That matters because the multi-step teacher's DDIM sampler costs ``ddim_steps`` forward
+    passes. Precomputing a dataset of noise-to-sample pairs is the distillation recipe of
+    Luhman & Luhman, "Knowledge Distillation in Iterative Generative Models for Improved
+    Sampling Speed" (2021). The buffers are not persistent: a resumed run rebuilds the same bank
+    from its seed.
+
+    Args:
+        cond: (W, L, D) conditions.
+        x_T: (W, 1, L, D) start noise.
+        target: (W, 1, L, D) the teacher's outputs from ``x_T``.
+    """
+
+    def __init__(self, cond: Tensor, x_T: Tensor, target: Tensor) -> None:
+        super().__init__()
+        if not (len(cond) == len(x_T) == len(target)) or len(cond) == 0:
+            raise ValueError(
+                f"a target bank needs as many conditions, noises and targets (> 0), got "
+                f"{len(cond)}, {len(x_T)}, {len(target)}"
+            )
+        self.register_buffer("cond", cond, persistent=False)
+        self.register_buffer("x_T", x_T, persistent=False)
+        self.register_buffer("target", target, persistent=False)
+
+    def __len__(self) -> int:
+        return int(self.cond.shape[0])
+
+    def draw(
+        self, n: int, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """``n`` triples drawn uniformly with replacement: (n, L, D), (n, 1, L, D) x 2."""
+        idx = torch.randint(len(self), (n,), generator=generator, device=self.cond.device)
+        return self.cond[idx], self.x_T[idx], self.target[idx]
+
+
+def build_target_bank(
+    student: nn.Module,
+    teacher: nn.Module,
+    stage: str,
+    windows: Iterable[Tensor],
+    size: int,
+    generator: torch.Generator | None = None,
+) -> TargetBank:
+    """Run the teacher on ``size`` training windows once and keep what the student regresses on.
+
+    Args:
+        student: the model being distilled (it defines the condition, ``split_window``).
+        teacher: the teacher of ``stage`` (see :func:`teacher_target`).
+        stage: ``"one_step_teacher"`` or ``"student"``.
+        windows: batches of flat full windows (B, T, D), augmented as training sees them.
+        size: W, triples to keep (>= 1).
+        generator: RNG of the start noise and the teacher's completion noise.
+
+    Raises:
+        ValueError: ``size < 1``, or ``windows`` ran out before ``size`` windows.
+    """
+    if size < 1:
+        raise ValueError(f"target bank size must be >= 1, got {size}")
+    conds, noises, targets, total = [], [], [], 0
+    for x_full in windows:
+        with torch.no_grad():
+            _, cond = student.split_window(x_full)  # (B, L, D)
+        x_T = _start_noise(cond, generator)
+        conds.append(cond)
+        noises.append(x_T)
+        targets.append(teacher_target(teacher, stage, cond, x_T, generator))
+        total += len(cond)
+        if total >= size:
+            break
+    if total < size:
+        raise ValueError(f"target bank: the windows ran out after {total} of {size}")
+    cat = lambda xs: torch.cat(xs)[:size]  # noqa: E731
+    return TargetBank(cat(conds), cat(noises), cat(targets))
+
+
 class Distiller(nn.Module):
     """Training wrapper with the predictors' ``loss(x_full)`` interface for one distillation stage.
 
@@ -155,9 +263,21 @@ class Distiller(nn.Module):
             teacher if isinstance(teacher, FrozenPredictor) else FrozenPredictor(teacher)
         )
         self.stage = stage
+        self.bank: TargetBank | None = None
+
+    def use_bank(self, bank: TargetBank | None) -> None:
+        """Train on a :class:`TargetBank` (``None``: the teacher runs at every step again)."""
+        self.bank = bank
 
     def loss(self, x_full: Tensor, generator: torch.Generator | None = None) -> Tensor:
-        """Distillation loss on the condition of the windows ``x_full`` (B, T, D)."""
+        """Distillation loss on the condition of the windows ``x_full`` (B, T, D).
+
+        With a bank the batch only sets how many triples are drawn from it: the conditions,
+        noises and targets are the bank's.
+        """
+        if self.bank is not None:
+            cond, x_T, target = self.bank.draw(x_full.shape[0], generator)
+            return F.mse_loss(student_estimate(self.student, cond, x_T), target)
         _, cond = self.student.split_window(x_full)
         fn = one_step_teacher_loss if self.stage == "one_step_teacher" else student_loss
         return fn(self.student, self.teacher, cond, generator)
