@@ -189,7 +189,7 @@ class EpochCheckpoint(L.Callback):
         if trainer.sanity_checking or getattr(trainer, "fast_dev_run", False):
             return
         self._capture = rng_state(data_generator(trainer))
-        trainer.save_checkpoint(self.path)
+        trainer.save_checkpoint(self.path, weights_only=False)  # the full state, to resume
 
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if self._pending is not None:
