@@ -50,9 +50,16 @@ EPOCHS = ["trainer.max_epochs=3", "data.samples_per_epoch=96"]
 
 
 def test_last_ckpt_is_written_at_every_epoch_end(tmp_path, cache_dir) -> None:
-    """With the best-checkpoint callback on, last.ckpt still advances every epoch."""
+    """With a best-checkpoint callback that never improves, last.ckpt still advances each epoch.
+
+    Monitoring ``epoch`` with ``mode=min`` makes epoch 0 the best forever: Lightning's
+    ``save_last`` (the old set-up) then never rewrote last.ckpt after epoch 0.
+    """
     record = tmp_path / "seen.json"
-    run_train(tmp_path / "run", cache_dir, "callbacks=default", *EPOCHS, *probe(record))
+    never_better = ["callbacks.checkpoint.monitor=epoch", "callbacks.checkpoint.mode=min"]
+    run_train(
+        tmp_path / "run", cache_dir, "callbacks=default", *never_better, *EPOCHS, *probe(record)
+    )
     seen = json.loads(record.read_text())
     assert seen == [[0, None], [1, 0], [2, 1]]
     last = SafeCheckpointIO().load_checkpoint(tmp_path / "run" / "checkpoints" / LAST)
