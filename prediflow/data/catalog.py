@@ -209,19 +209,30 @@ def load_source(
         return _build_cache(source, folder, name)
 
 
+def known_datasets() -> list[str]:
+    """The dataset names this repository can build: the stems of ``conf/data/*.yaml``."""
+    return sorted(p.stem for p in (conf_dir() / "data").glob("*.yaml"))
+
+
 def compose_data_cfg(name: str, overrides: list[str] | None = None):  # noqa: ANN201 - DictConfig
-    """Compose ``conf/data/<name>.yaml`` (with the defaults it needs) outside a Hydra app."""
+    """Compose ``conf/data/<name>.yaml`` (with the defaults it needs) from this repository.
+
+    Inside a running Hydra app of this repository (its search path is ``conf/``) it composes
+    there, leaving the app's Hydra state alone; outside one it initialises Hydra for the call.
+
+    Raises:
+        ValueError: ``name`` is not one of :func:`known_datasets`.
+    """
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    if not (conf_dir() / "data" / f"{name}.yaml").is_file():
-        known = sorted(p.stem for p in (conf_dir() / "data").glob("*.yaml"))
-        raise ValueError(f"unknown dataset {name!r}; known: {known}")
+    if name not in known_datasets():
+        raise ValueError(f"unknown dataset {name!r}; known: {known_datasets()}")
+    overrides = [f"data={name}", *(overrides or [])]
     if GlobalHydra.instance().is_initialized():
-        GlobalHydra.instance().clear()
+        return compose("train", overrides=overrides).data
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        cfg = compose("train", overrides=[f"data={name}", *(overrides or [])])
-    return cfg.data
+        return compose("train", overrides=overrides).data
 
 
 def load_trials(name: str, **overrides: Any) -> list[Trial]:

@@ -360,10 +360,12 @@ class HRCDataModule(L.LightningDataModule):
     def test_dataloader(self) -> DataLoader:
         return self._eval_loader("test")
 
-    def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
-        """Augment training batches (human and robot with the same transform)."""
-        trainer = self.trainer
-        if trainer is None or not trainer.training or not self.augment_p:
+    def augment_batch(self, batch: dict) -> dict:
+        """A training batch as the training sees it: human and robot under the same transform.
+
+        Draws from the module's augmentation generator; unchanged without ``augment``.
+        """
+        if not self.augment_p:
             return batch
         human, robot = augment(
             batch["human"], batch.get("robot"), generator=self._generator, **self.augment_p
@@ -372,6 +374,13 @@ class HRCDataModule(L.LightningDataModule):
         if robot is not None:
             batch["robot"] = robot
         return batch
+
+    def on_after_batch_transfer(self, batch: dict, dataloader_idx: int) -> dict:
+        """Augment training batches (:meth:`augment_batch`); val/test batches stay as they are."""
+        trainer = self.trainer
+        if trainer is None or not trainer.training:
+            return batch
+        return self.augment_batch(batch)
 
     # ----------------------------------------------------------------------------- evaluation
     def future(self, split: str) -> torch.Tensor:

@@ -38,6 +38,21 @@ def apply_threads(cfg: DictConfig) -> None:
     torch.set_num_threads(threads)
 
 
+def auto_resume(cfg: DictConfig, ckpt_dir: Path, fingerprint: str, what: str = "") -> Path | None:
+    """With ``resume=auto`` (the default), the ``last.ckpt`` a killed fit of this config left.
+
+    ``what`` names the fit in the log line ("resuming <what> from <path>").
+    """
+    from prediflow.lit.resume import resume_path
+
+    if str(cfg.get("resume", "auto")) != "auto":
+        return None
+    path = resume_path(ckpt_dir, fingerprint)
+    if path is not None:
+        log.info("resuming %sfrom %s", f"{what} " if what else "", path)
+    return path
+
+
 def reseed(seed: int, dm: Any | None = None) -> None:
     """Seed every global generator and the data module's augmentation generator.
 

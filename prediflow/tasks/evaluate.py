@@ -22,7 +22,7 @@ import lightning as L
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from prediflow.data.catalog import conf_dir
+from prediflow.data.catalog import compose_data_cfg, known_datasets
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, load_pipeline
 from prediflow.tasks.common import apply_threads, write_json
 
@@ -77,29 +77,6 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
 _LOCAL_KEYS = frozenset({"name", "cache_dir", "root"})
 
 
-def known_datasets() -> list[str]:
-    """The dataset names this repository can build (``conf/data/*.yaml``)."""
-    return sorted(p.stem for p in (conf_dir() / "data").glob("*.yaml"))
-
-
-def compose_data(name: str, cache_dir: str) -> DictConfig:
-    """``conf/data/<name>.yaml`` composed from this repository (inside or outside a Hydra app)."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    if name not in known_datasets():
-        raise ValueError(f"unknown dataset {name!r}; known: {known_datasets()}")
-    overrides = [f"data={name}", f"paths.cache_dir={cache_dir}"]
-    if GlobalHydra.instance().is_initialized():  # inside the app: its search path is conf/
-        cfg = compose("train", overrides=overrides)
-    else:
-        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-            cfg = compose("train", overrides=overrides)
-    data = cfg.data
-    OmegaConf.resolve(data)
-    return data
-
-
 def overlay_plain(base: DictConfig, stored: Any, where: str = "data") -> None:
     """Copy the stored config's plain values onto ``base``, for keys ``base`` already has.
 
@@ -148,6 +125,7 @@ def eval_data_config(
             f"checkpoint {ckpt} was trained on dataset {name!r}, which is not one of this "
             f"repository's conf/data files {known_datasets()}; pass dataset=<name>"
         )
-    data = compose_data(name, cache_dir)
+    data = compose_data_cfg(name, [f"paths.cache_dir={cache_dir}"])
+    OmegaConf.resolve(data)
     overlay_plain(data, stored)
     return data

@@ -33,7 +33,7 @@ from torch import Tensor, nn
 from prediflow.data.cachefs import cache_lock
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, save_model_file
 from prediflow.lit.predictor_module import PredictorModule
-from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO, resume_path
+from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import PrediFlow
 from prediflow.tasks.build import (
@@ -46,6 +46,7 @@ from prediflow.tasks.build import (
 )
 from prediflow.tasks.common import (
     apply_threads,
+    auto_resume,
     build_callbacks,
     build_loggers,
     close_loggers,
@@ -128,11 +129,7 @@ def fit_stage(
             {"trainee": type(trainee).__name__, "train": tcfg, "seed": int(cfg.seed)}
         )
         trainer = _trainer(cfg, tcfg, out_dir, loggers, callbacks, fingerprint)
-        ckpt_path = None
-        if str(cfg.get("resume", "auto")) == "auto":
-            ckpt_path = resume_path(out_dir / "checkpoints", fingerprint)
-            if ckpt_path is not None:
-                log.info("resuming predictor training from %s", ckpt_path)
+        ckpt_path = auto_resume(cfg, out_dir / "checkpoints", fingerprint, "predictor training")
         trainer.fit(module, datamodule=dm, ckpt_path=ckpt_path, weights_only=True)
     finally:
         for key, value in saved.items():
@@ -234,16 +231,13 @@ def train_predictor(
 
 def augmented_windows(dm: Any, batch_size: int) -> Iterator[Tensor]:
     """Flat training windows (B, T, 3J), epoch after epoch, augmented as the training sees them."""
-    from prediflow.ops.transforms import augment
     from prediflow.pipeline import flatten_poses
 
     for epoch in itertools.count():
         ds = dm.train_dataset(epoch)
         for lo in range(0, len(ds), batch_size):
             human = torch.stack([ds[i]["human"] for i in range(lo, min(lo + batch_size, len(ds)))])
-            if dm.augment_p:
-                human, _ = augment(human, None, generator=dm.generator, **dm.augment_p)
-            yield flatten_poses(human)
+            yield flatten_poses(dm.augment_batch({"human": human})["human"])
 
 
 def attach_target_bank(trainee: nn.Module, tcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> None:

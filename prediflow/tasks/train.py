@@ -24,7 +24,7 @@ from omegaconf import DictConfig
 from prediflow.evaluation import choose_shrink, evaluate_split, time_pipeline
 from prediflow.lit.checkpoints import load_model_file, save_model_file
 from prediflow.lit.refiner_module import RefinerModule
-from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO, resume_path
+from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import PrediFlow
 from prediflow.tasks.build import (
@@ -36,6 +36,7 @@ from prediflow.tasks.build import (
 )
 from prediflow.tasks.common import (
     apply_threads,
+    auto_resume,
     build_callbacks,
     build_loggers,
     close_loggers,
@@ -155,9 +156,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     finished = finished_model(ckpt_dir / "prediflow.pt", fingerprint, dm.signature())
     if refiner is not None and finished is not None:
         # Killed after training, during the final evaluation: evaluate, do not retrain.
-        log.info("%s holds this run's trained model: evaluating it", finished)
-        refiner.load_state_dict(load_model_file(finished)["refiner"])
-        eval_model = model
+        log.info("%s holds this run's trained model: evaluating it", ckpt_dir / "prediflow.pt")
+        refiner.load_state_dict(finished["refiner"])
     elif refiner is not None:
         loggers = build_loggers(cfg)
         module = RefinerModule(
@@ -183,11 +183,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             callbacks=[*build_callbacks(cfg), epoch_ckpt],
             plugins=[SafeCheckpointIO()],
         )
-        ckpt_path = cfg.get("ckpt_path")
-        if ckpt_path is None and str(cfg.get("resume", "auto")) == "auto":
-            ckpt_path = resume_path(ckpt_dir, fingerprint)
-            if ckpt_path is not None:
-                log.info("resuming from %s", ckpt_path)
+        ckpt_path = cfg.get("ckpt_path") or auto_resume(cfg, ckpt_dir, fingerprint)
         trainer.fit(module, datamodule=dm, ckpt_path=ckpt_path, weights_only=True)
         objects.update(module=module, trainer=trainer)
         if trainer.interrupted:
@@ -238,8 +234,8 @@ def training_fingerprint(cfg: dict[str, Any]) -> str:
     return config_hash({k: v for k, v in cfg.items() if k not in _NOT_TRAINING})
 
 
-def finished_model(path: Path, fingerprint: str, signature: str) -> Path | None:
-    """``path`` if it is a complete model file of this configuration and data, else ``None``."""
+def finished_model(path: Path, fingerprint: str, signature: str) -> dict[str, Any] | None:
+    """The model file at ``path`` if it is complete and of this configuration and data."""
     if not path.is_file():
         return None
     try:
@@ -248,7 +244,7 @@ def finished_model(path: Path, fingerprint: str, signature: str) -> Path | None:
         log.warning("ignoring %s: %s", path, err)
         return None
     same = training_fingerprint(blob["config"]) == fingerprint
-    return path if same and blob["data_signature"] == signature else None
+    return blob if same and blob["data_signature"] == signature else None
 
 
 def run_summary(cfg: DictConfig) -> dict[str, Any]:
