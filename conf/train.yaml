@@ -63,6 +63,14 @@ optim:
   # alpha_depth sweep varies it.
   alpha_scale: 1.0
 
+# What a deployed model samples when predict() / StreamingPredictor get no n, m, agg; recorded in
+# the model file (prediflow.pipeline.Deployment). By default the evaluation's N, M;
+# experiment=realtime_cpu sets the N x M that meets 60 Hz on 2 CPU cores (docs/performance.md).
+deploy:
+  n: ${eval.n}
+  m: ${eval.m}
+  agg: ${agg}
+
 eval:
   # N coarse predictions per observation and M residuals per coarse prediction (paper: 50, 10).
   n: 50

@@ -35,6 +35,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +134,58 @@ def _check_agg(agg: Any) -> str:
     return agg
 
 
+@dataclass(frozen=True)
+class Deployment:
+    """The sampling settings a model is deployed with: what :meth:`PrediFlow.predict` and
+    :class:`StreamingPredictor` use when no ``n``/``m``/``agg`` is given.
+
+    A model file records them (its config's ``deploy`` entry: ``conf/train.yaml``), so a
+    preset such as ``experiment=realtime_cpu`` ships the N x M that meets its latency budget.
+
+    Args:
+        n: N coarse predictions (integer >= 1).
+        m: M residuals per coarse prediction (integer >= 1).
+        agg: ``"mean"`` or ``"all"``.
+
+    Raises:
+        ValueError: for a bad count or aggregation mode.
+    """
+
+    n: int = 50
+    m: int = 10
+    agg: str = "mean"
+
+    def __post_init__(self) -> None:
+        _as_count(self.n, "deploy.n")
+        _as_count(self.m, "deploy.m")
+        _check_agg(self.agg)
+
+    @classmethod
+    def from_config(cls, entry: Any) -> Deployment:
+        """``Deployment`` from a config's ``deploy`` mapping; ``None`` (older model files):
+        the defaults (50, 10, mean). Missing keys take their defaults.
+
+        Raises:
+            ValueError: if ``entry`` is not a mapping, holds unknown keys or bad values.
+        """
+        if entry is None:
+            return cls()
+        if not isinstance(entry, dict):
+            raise ValueError(f"deploy must be a mapping of n, m, agg, got {entry!r}")
+        unknown = set(entry) - {"n", "m", "agg"}
+        if unknown:
+            raise ValueError(f"deploy has unknown keys {sorted(unknown)}; allowed: n, m, agg")
+        return cls(**entry)
+
+    def resolve(self, n: Any, m: Any, agg: Any) -> tuple[int, int, str]:
+        """Each of ``n``, ``m``, ``agg`` validated, or this deployment's value where ``None``."""
+        return (
+            _as_count(self.n if n is None else n, "n"),
+            _as_count(self.m if m is None else m, "m"),
+            _check_agg(self.agg if agg is None else agg),
+        )
+
+
 def _check_poses(obs: Tensor, name: str, t_obs: int) -> None:
     """Validate a (B, T, P, 3) observation with B >= 1, P >= 1 and T >= T_o.
 
@@ -214,6 +267,7 @@ class PrediFlow(nn.Module):
         t_pred: T_p predicted frames.
         n_coeffs: L DCT coefficients kept.
         robot_cond: whether the refiner takes the robot observation.
+        deploy: the default ``n``, ``m``, ``agg`` of :meth:`predict` (default 50, 10, mean).
     """
 
     def __init__(
@@ -224,8 +278,10 @@ class PrediFlow(nn.Module):
         t_pred: int,
         n_coeffs: int,
         robot_cond: bool,
+        deploy: Deployment | None = None,
     ) -> None:
         super().__init__()
+        self.deploy = Deployment() if deploy is None else deploy
         self.predictor = predictor
         self.refiner = refiner
         self.t_obs, self.t_pred, self.n_coeffs = int(t_obs), int(t_pred), int(n_coeffs)
@@ -333,12 +389,18 @@ class PrediFlow(nn.Module):
         return self
 
     def warm_up(
-        self, n: int, m: int = 1, agg: str = "mean", batch: int = 1, calls: int = 2
+        self,
+        n: int | None = None,
+        m: int | None = None,
+        agg: str | None = None,
+        batch: int = 1,
+        calls: int = 2,
     ) -> list[float]:
         """Run ``calls`` predictions on a held pose to compile and warm the caches first.
 
         Args:
-            n, m, agg: the deployment's sampling settings (compiled graphs are per shape).
+            n, m, agg: the deployment's sampling settings (compiled graphs are per shape);
+                ``None``: :attr:`deploy`'s.
             batch: B, the deployment's observations per call.
             calls: how many calls (>= 1).
 
@@ -479,9 +541,9 @@ class PrediFlow(nn.Module):
         self,
         human: Tensor | np.ndarray,
         robot: Tensor | np.ndarray | None = None,
-        n: int = 50,
-        m: int = 10,
-        agg: str = "mean",
+        n: int | None = None,
+        m: int | None = None,
+        agg: str | None = None,
         generator: torch.Generator | None = None,
     ) -> Tensor:
         """Future human motion samples.
@@ -494,9 +556,11 @@ class PrediFlow(nn.Module):
             human: (B, T_o', J, 3) or (T_o', J, 3) observed human poses (metres), T_o' >= T_o.
             robot: (B, T_o', K, 3) or (T_o', K, 3) observed robot keypoints, same B and T_o'
                 as ``human``; needed iff :attr:`needs_robot`, otherwise ignored.
-            n: N coarse predictions (integer >= 1, not bool).
-            m: M residuals each (integer >= 1, not bool).
-            agg: ``"mean"`` (S = N) or ``"all"`` (S = N·M for a stochastic refiner).
+            n: N coarse predictions (integer >= 1, not bool); ``None``: :attr:`deploy`'s
+                (the model file's ``deploy.n``, 50 unless its preset chose another).
+            m: M residuals each (integer >= 1, not bool); ``None``: :attr:`deploy`'s.
+            agg: ``"mean"`` (S = N) or ``"all"`` (S = N·M for a stochastic refiner);
+                ``None``: :attr:`deploy`'s.
             generator: optional RNG on the model's device.
 
         Returns:
@@ -507,6 +571,7 @@ class PrediFlow(nn.Module):
             ValueError: for bad shapes (B = 0, no joints, < T_o frames, robot not matching
                 human), NaN/inf inputs, bad ``n``/``m``/``agg``, or a non-finite output.
         """
+        n, m, agg = self.deploy.resolve(n, m, agg)
         human = self.as_input(human, "human")
         single = human.dim() == 3
         if not self.needs_robot:
@@ -577,15 +642,22 @@ class StreamingPredictor:
 
     Args:
         model: a :class:`PrediFlow`.
-        n, m, agg: sampling settings passed to :meth:`PrediFlow.predict` (validated here).
+        n, m, agg: sampling settings passed to :meth:`PrediFlow.predict` (validated here);
+            ``None``: the model's :attr:`PrediFlow.deploy` values (its model file's preset).
 
     Raises:
         ValueError: for bad ``n``, ``m`` or ``agg``.
     """
 
-    def __init__(self, model: PrediFlow, n: int = 50, m: int = 10, agg: str = "mean") -> None:
+    def __init__(
+        self,
+        model: PrediFlow,
+        n: int | None = None,
+        m: int | None = None,
+        agg: str | None = None,
+    ) -> None:
         self.model = model
-        self.n, self.m, self.agg = _as_count(n, "n"), _as_count(m, "m"), _check_agg(agg)
+        self.n, self.m, self.agg = model.deploy.resolve(n, m, agg)
         self.n_gaps = 0
         self._human: deque[Tensor] = deque(maxlen=model.t_obs)
         self._robot: deque[Tensor] = deque(maxlen=model.t_obs)

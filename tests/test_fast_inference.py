@@ -74,6 +74,38 @@ def test_shared_inputs_are_computed_once_per_coarse_prediction() -> None:
     assert calls == [2 * 3]  # B N rows, not B N M
 
 
+@pytest.mark.parametrize("robot", [False, True])
+@pytest.mark.parametrize("n_steps", [1, 2])
+def test_meanflow_shared_path_matches_the_original_path(robot, n_steps) -> None:
+    ref = perturb(MeanFlowRefiner(L, D, DR if robot else None, n_steps=n_steps, **NET)).eval()
+    ref.set_alpha(2.0)
+    y_init, cond_h, cond_r = inputs(2, 3, robot)
+    fast = ref.refine(y_init, cond_h, cond_r, 4, "all", torch.Generator().manual_seed(1))
+    ref.share_conditions = False
+    slow = ref.refine(y_init, cond_h, cond_r, 4, "all", torch.Generator().manual_seed(1))
+    assert (fast - slow).abs().max() <= 1e-5
+    assert (slow - y_init.repeat_interleave(4, dim=1)).abs().max() > 0.1  # not trivial
+
+
+def test_meanflow_one_step_uses_the_interval_time() -> None:
+    # One step is Y_0 + u(Y_0, r=1, t=0), not the instantaneous velocity u(Y_0, 0, 0).
+    ref = perturb(MeanFlowRefiner(L, D, DR, n_steps=1, **NET)).eval()
+    ref.set_alpha(1.0)
+    y_init, cond_h, cond_r = inputs(1, 2, robot=True)
+    x0 = torch.randn(2 * 3, L, D, generator=torch.Generator().manual_seed(5))
+    flat_y, rows = y_init.reshape(2, L, D), torch.arange(2).repeat_interleave(3)
+    got = ref.residuals_from_noise(
+        flat_y, cond_h.expand(2, L, D), cond_r.expand(2, L, DR), x0, ref.alpha
+    )
+    zero, one = torch.zeros(6), torch.ones(6)
+    u = ref.average_velocity(
+        x0, one, zero, flat_y[rows], cond_h.expand(6, L, D), cond_r.expand(6, L, DR)
+    )
+    assert torch.allclose(got.reshape(6, L, D), x0 + u, atol=1e-5)
+    inst = ref.velocity(x0, zero, flat_y[rows], cond_h.expand(6, L, D), cond_r.expand(6, L, DR))
+    assert (u - inst).abs().max() > 1e-3  # the two differ for a perturbed net
+
+
 def test_meanflow_refiner_still_refines() -> None:
     ref = perturb(MeanFlowRefiner(L, D, DR, n_steps=2, **NET)).eval()
     ref.set_alpha(2.0)

@@ -10,6 +10,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 import torch
+from omegaconf import DictConfig
 
 import prediflow.pipeline as pipeline_module
 from prediflow.pipeline import PrediFlow, StreamingPredictor, load_pipeline
@@ -18,13 +19,17 @@ from tests.conftest import compose_cfg, tiny_overrides
 REPO = Path(__file__).resolve().parents[1]
 
 
-def write_tiny_model(path: Path, out_dir: Path, cache_dir: Path) -> Path:
-    """An untrained tiny pipeline model file on hrc_sim_tiny (robot-conditioned flow refiner)."""
+def write_tiny_model(
+    path: Path, out_dir: Path, cache_dir: Path, cfg: DictConfig | None = None
+) -> Path:
+    """An untrained tiny pipeline model file on hrc_sim_tiny (robot-conditioned flow refiner);
+    ``cfg``: the composed run config to store (default: the tiny one)."""
     from prediflow.lit.checkpoints import save_model_file
     from prediflow.tasks.build import build_predictor_net, build_refiner_net, dims_of, plain
     from prediflow.tasks.train import setup_data
 
-    cfg = compose_cfg("train", tiny_overrides(out_dir, cache_dir))
+    if cfg is None:
+        cfg = compose_cfg("train", tiny_overrides(out_dir, cache_dir))
     dm = setup_data(cfg)
     dims = dims_of(dm)
     refiner = build_refiner_net(cfg.refiner, dims, True)

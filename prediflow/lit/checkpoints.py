@@ -149,7 +149,7 @@ def check_data_signature(blob: dict[str, Any], expected: str, path: str | Path) 
 def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu"):  # noqa: ANN201
     """Rebuild a :class:`~prediflow.pipeline.PrediFlow` from a pipeline model file."""
     from prediflow.models.predictors.base import FrozenPredictor
-    from prediflow.pipeline import PrediFlow
+    from prediflow.pipeline import Deployment, PrediFlow
     from prediflow.tasks.build import build_predictor_net, build_refiner_net
 
     blob = load_model_file(path, map_location)
@@ -167,5 +167,14 @@ def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu"):  
         dims["t_pred"],
         dims["n_coeffs"],
         bool(cfg.get("robot_cond", False)) and refiner is not None,
+        deploy=_deployment(cfg.get("deploy"), path, Deployment),
     )
     return model.to(map_location).eval()
+
+
+def _deployment(entry: Any, path: str | Path, cls: type) -> Any:
+    """The model file's ``deploy`` entry (default N, M, agg) as a ``Deployment``."""
+    try:
+        return cls.from_config(entry)
+    except ValueError as err:
+        raise ValueError(f"checkpoint {path} is not a valid prediflow model file: {err}") from err
