@@ -16,7 +16,10 @@ then scores with :class:`~prediflow.metrics.accumulator.MotionMetrics`:
   (:func:`~prediflow.knn.knn_samples`), a non-parametric reference of what the data allow;
 - ``knn_mean``: the mean of those N samples used as one prediction.
 
-Every entry carries the same metric keys, so calibration is scored for the model and for each
+Every entry carries the same metric keys: the whole-pose ADE / FDE (``ade_*``, ``fde_*``: L2
+norm of the flattened 3J pose, the paper's convention) and next to them the per-joint MPJPE
+(``mpjpe_best / _median / _worst``, metres; :mod:`prediflow.metrics.displacement` states both
+conventions and the sample rule). Calibration too is scored for the model and for each
 baseline alike: the energy score (``energy_score``) of the sample set, and, for S >= 2 samples,
 the coverage of the truth by the samples' central 50 % ball at each horizon (``coverage``,
 ``coverage_<h>s``) and the truth's rank histogram (``rank_hist_<j>``;

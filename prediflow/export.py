@@ -19,10 +19,10 @@ reads it with ``torch.export.load`` only: no prediflow, Lightning or Hydra at lo
 loads it in a subprocess where those imports are blocked).
 
 Supported: the SwiftDiff predictor (one step; the DDIM predictors draw fresh completion noise at
-every step and are refused), and the flow, MeanFlow, deterministic and GCN refiners or none. The
-input checks of ``predict`` (types, shapes, finiteness) are not in the graph: they branch on
-values, which ``torch.export`` cannot trace; shapes are checked by the exported program's own
-input guards.
+every step and are refused), and the flow, MeanFlow, energy, deterministic and GCN refiners or
+none. The input checks of ``predict`` (types, shapes, finiteness) are not in the graph: they
+branch on values, which ``torch.export`` cannot trace; shapes are checked by the exported
+program's own input guards.
 """
 
 from __future__ import annotations
@@ -33,12 +33,11 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from prediflow.flow.meanflow import mean_flow_sample
 from prediflow.models.predictors.diffusion import history_projector
 from prediflow.models.predictors.swiftdiff import SwiftDiff
 from prediflow.models.refiners.base import AGGREGATIONS, RegressionRefiner
+from prediflow.models.refiners.energy import EnergyRefiner
 from prediflow.models.refiners.flow import FlowRefiner
-from prediflow.models.refiners.meanflow import MeanFlowRefiner
 from prediflow.ops.padding import pad_last_frame
 from prediflow.pipeline import PrediFlow, flatten_poses
 
@@ -72,13 +71,16 @@ class FixedSampler(nn.Module):
                 "(DDIM predictors draw new completion noise at every step)"
             )
         ref = model.refiner
-        if ref is not None and not isinstance(ref, FlowRefiner | RegressionRefiner):
+        if ref is not None and not isinstance(
+            ref, FlowRefiner | EnergyRefiner | RegressionRefiner
+        ):
             raise ValueError(f"export does not support the refiner {type(ref).__name__}")
         if ref is not None and not torch.isfinite(ref.alpha):
             raise ValueError("the refiner's alpha was never set")
         self.model, self.predictor, self.refiner = model, inner, ref
         self.n, self.m, self.agg = n, m, agg
-        self.stochastic = isinstance(ref, FlowRefiner)
+        # Stochastic refiners (flow, meanflow, energy) map given source noise to residuals.
+        self.stochastic = callable(getattr(ref, "residuals_from_noise", None))
         proj = history_projector(inner.n_coeffs, inner.t_obs, inner.n_frames)  # (L, L)
         self.register_buffer("proj", proj.to(model.dct.dtype), persistent=False)
 
@@ -125,10 +127,7 @@ class FixedSampler(nn.Module):
             res = ref._sample_residuals(flat, h, r, 1, ref.alpha, None)  # (B N, 1, L, D)
         else:
             x0 = noise.reshape(B * N * self.m, L, D)  # (B N M, L, D), rows (b n, m)
-            if isinstance(ref, MeanFlowRefiner):
-                res = _mean_flow_residuals(ref, flat, h, r, x0)
-            else:
-                res = ref.residuals_from_noise(flat, h, r, x0, ref.alpha)  # (B N, M, L, D)
+            res = ref.residuals_from_noise(flat, h, r, x0, ref.alpha)  # (B N, M, L, D)
         return res.reshape(B, N, *res.shape[1:])
 
     def forward(
@@ -157,24 +156,6 @@ class FixedSampler(nn.Module):
                 B, N, M = res.shape[:3]
                 y = (y_init[:, :, None] + res).reshape(B, N * M, *y_init.shape[2:])
         return self.model.decode_future(y, human.shape[2])  # (B, S, T_p, J, 3)
-
-
-def _mean_flow_residuals(
-    ref: MeanFlowRefiner, y_init: Tensor, cond_h: Tensor, cond_r: Tensor | None, x0: Tensor
-) -> Tensor:
-    """MeanFlowRefiner's sampling from given noise x0 (B' M, L, D) -> (B', M, L, D) residuals.
-
-    The steps of ``MeanFlowRefiner._sample_residuals`` after its noise draw.
-    """
-    Bn, L, D = y_init.shape
-    m = x0.shape[0] // Bn
-    y_rep = y_init.repeat_interleave(m, dim=0)  # (B' M, L, D)
-    h_rep = cond_h.repeat_interleave(m, dim=0)  # (B' M, L, D)
-    r_rep = None if cond_r is None else cond_r.repeat_interleave(m, dim=0)  # (B' M, L, Dr)
-    x1 = mean_flow_sample(
-        lambda z, r, t: ref.average_velocity(z, r, t, y_rep, h_rep, r_rep), x0, ref.n_steps
-    )
-    return (x1 / ref.alpha).reshape(Bn, m, L, D)
 
 
 def draw_noise(

@@ -23,7 +23,12 @@ from prediflow.export import (
 )
 from prediflow.models.predictors import SwiftDiff, TransFusion
 from prediflow.models.predictors.base import FrozenPredictor
-from prediflow.models.refiners import DeterministicRefiner, FlowRefiner, GCNRefiner
+from prediflow.models.refiners import (
+    DeterministicRefiner,
+    EnergyRefiner,
+    FlowRefiner,
+    GCNRefiner,
+)
 from prediflow.models.refiners.meanflow import MeanFlowRefiner
 from prediflow.pipeline import PrediFlow
 
@@ -47,6 +52,7 @@ def build(kind: str = "flow", robot: bool = True) -> PrediFlow:
     refs = {
         "flow": lambda: FlowRefiner(L, 3 * J, rd, n_steps=2, solver="midpoint", **NET),
         "meanflow": lambda: MeanFlowRefiner(L, 3 * J, rd, n_steps=2, **NET),
+        "energy": lambda: EnergyRefiner(L, 3 * J, rd, **NET),
         "det": lambda: DeterministicRefiner(L, 3 * J, rd, **NET),
         "gcn": lambda: GCNRefiner(L, 3 * J, rd, hidden=8, num_stage=1, dropout=0.0),
         "none": lambda: None,
@@ -91,6 +97,7 @@ def test_fixed_sampler_is_predict_with_the_noise_as_inputs() -> None:
         ("flow", True, "mean"),
         ("flow", False, "all"),
         ("meanflow", True, "all"),
+        ("energy", True, "all"),
         ("det", True, "mean"),
         ("gcn", True, "all"),
         ("none", False, "mean"),

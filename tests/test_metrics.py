@@ -61,6 +61,10 @@ def test_hand_computed_ade_fde() -> None:
         "fde_best": [0.0, 0.0],
         "fde_median": [2.0, 2.0],
         "fde_worst": [6.0, 3.0],
+        # J = 1: the per-joint error is the whole-pose norm, so MPJPE = ADE.
+        "mpjpe_best": [1.5, 0.0],
+        "mpjpe_median": [2.5, 2.0],
+        "mpjpe_worst": [3.0, 2.0],
         # window 0: gt0 gives ADE {2.5, 1.5, 3}, FDE {0, 2, 6}; alt gives ADE {5.5, 2.5, 0},
         # FDE {6, 4, 0}; mean over the two GTs of min / median / max.
         "mmade_best": [0.75, 0.0],
@@ -80,10 +84,12 @@ def test_hand_computed_ade_fde() -> None:
 
 
 def test_flattened_norm_not_mpjpe() -> None:
-    # Two joints displaced by 3 and 4: flattened L2 = 5, MPJPE would be 3.5.
+    # Two joints displaced by 3 and 4: flattened L2 = 5, MPJPE = 3.5 (its own key).
     gt = torch.zeros(1, 1, 2, 3, dtype=F64)
     pred = torch.tensor([[3.0, 0, 0], [0, 4.0, 0]], dtype=F64).reshape(1, 1, 1, 2, 3)
-    assert evaluate_samples(pred, gt)["ade_best"].item() == pytest.approx(5.0)
+    out = evaluate_samples(pred, gt)
+    assert out["ade_best"].item() == pytest.approx(5.0)
+    assert out["mpjpe_best"].item() == pytest.approx(3.5)
 
 
 def test_lower_median_even_samples() -> None:
@@ -111,13 +117,20 @@ def numpy_reference(pred: np.ndarray, gt: np.ndarray, mm_gt: list[np.ndarray]) -
             res.setdefault(f"{key}_{stat}", []).append(f(values))
 
     for b in range(B):
-        ades, fdes = [], []
+        ades, fdes, mpjpes = [], [], []
         for s in range(S):
             d = [np.sqrt(np.sum((pred[b, s, t] - gt[b, t]) ** 2)) for t in range(gt.shape[1])]
             ades.append(float(np.mean(d)))
             fdes.append(float(d[-1]))
+            e = [
+                np.sqrt(np.sum((pred[b, s, t, j] - gt[b, t, j]) ** 2))
+                for t in range(gt.shape[1])
+                for j in range(gt.shape[2])
+            ]
+            mpjpes.append(float(np.mean(e)))
         add("ade", ades)
         add("fde", fdes)
+        add("mpjpe", mpjpes)
         per_g: dict[str, list[float]] = {}
         for g in mm_gt[b]:
             d = np.sqrt(((pred[b] - g[None]) ** 2).reshape(S, g.shape[0], -1).sum(-1))  # (S, T)

@@ -248,7 +248,7 @@ def test_comparison_and_aggregation_tables(sweep: Path) -> None:
     ]
     # ADE-B: agg=all (0.150) beats mean (0.159) and is bold; the predictor row is not compared.
     assert agg.rows[1].cells[1].bold[0] and not agg.rows[2].cells[1].bold[0]
-    assert agg.columns[-1].header == "APD (m)"
+    assert agg.columns[-1].header == "APD (whole-pose L2, m)"
 
 
 @pytest.mark.parametrize("factor", [0.0, 1.0])
@@ -290,16 +290,16 @@ def test_events_and_horizon_tables(sweep: Path) -> None:
     items = {i.key: i for i in build_tables(group_runs(load_runs(sweep)))}
     ev = items["events"]
     assert [c.header for c in ev.columns] == [
-        "handover ADE-M / ADE-W / FDE-M (m)",
-        "idle ADE-M / ADE-W / FDE-M (m)",
+        "handover ADE-M / ADE-W / FDE-M (whole-pose L2, m)",
+        "idle ADE-M / ADE-W / FDE-M (whole-pose L2, m)",
     ]
     assert [r.label for r in ev.rows] == ["SwiftDiff + PrediFlow"]
     assert [v.mean if v else None for v in ev.rows[0].cells[1].values] == [0.1, None, None]
     hz = items["horizon"]
     assert [c.header for c in hz.columns] == [
-        "ADE@1s B/M/W (m)",
-        "FDE@0.5s B/M/W (m)",
-        "FDE@1s B/M/W (m)",
+        "ADE@1s B/M/W (whole-pose L2, m)",
+        "FDE@0.5s B/M/W (whole-pose L2, m)",
+        "FDE@1s B/M/W (whole-pose L2, m)",
     ]
     fde05 = hz.rows[0].cells[1].values
     assert [v.mean if v else None for v in fde05] == [0.05, 0.10, None]
@@ -329,7 +329,7 @@ def test_renderers(sweep: Path) -> None:
     items = build_tables(group_runs(load_runs(sweep)))
     tex = to_latex(items)
     assert tex.count(r"\begin{table*}") == 6 and r"\toprule" in tex and r"\bottomrule" in tex
-    assert "Model & ADE-B/M/W (m) & FDE-B/M/W (m)" in tex
+    assert "Model & ADE-B/M/W (whole-pose L2, m) & FDE-B/M/W (whole-pose L2, m)" in tex
     assert r"\textbf{2.454\%} / \textbf{10.887\%} / \textbf{26.087\%}" in tex
     assert "0.163 / 0.248 / 0.506" in tex
     rows = list(csv.DictReader(io.StringIO(to_csv(items))))
@@ -338,7 +338,7 @@ def test_renderers(sweep: Path) -> None:
         for r in rows
         if r["table"] == "improvement"
         and r["model"] == "SwiftDiff"
-        and r["column"] == "ADE-B/M/W (m)"
+        and r["column"] == "ADE-B/M/W (whole-pose L2, m)"
         and r["part"] == "best"
     ]
     assert len(hit) == 1 and float(hit[0]["mean"]) == 0.163 and hit[0]["n_seeds"] == "1"

@@ -26,6 +26,10 @@ batch_size: 64
 eval_batch_size: 64
 num_workers: 0
 mm_threshold: 0.2
-augment: {p_rotate: 0.5, p_mirror_x: 0.5, p_mirror_y: 0.5}
+# No mirroring: a mirror image of a right-handed receiver is a left-handed one (the receivers
+# take the object with the right hand, and BODY_34 names keep their side, so a mirrored
+# "RIGHT_WRIST" would sit on the left). Rotation about z keeps handedness. Set p_mirror_x /
+# p_mirror_y > 0 to mirror anyway (docs/data.md, "Augmentation and handedness").
+augment: {p_rotate: 0.5, p_mirror_x: 0.0, p_mirror_y: 0.0}
 max_eval_windows: null
 seed: ${seed}

@@ -1,4 +1,4 @@
-"""Displacement metrics of stochastic motion prediction: ADE/FDE, multimodal MMADE/MMFDE, horizons.
+"""Displacement metrics of stochastic motion prediction: ADE/FDE, MPJPE, MMADE/MMFDE, horizons.
 
 This module is the one definition of the evaluation protocol (ANCHORS.md §0.5, the DLow /
 HumanMAC / TransFusion convention [Yuan & Kitani, DLow, ECCV 2020]). Every number is per window
@@ -14,6 +14,15 @@ averages per-joint norms); the two differ by a factor of roughly ``sqrt(J)``.
   samples of one window (likewise ``fde_*``). The median is ``torch.median``'s **lower
   median**: for an even S it is the lower of the two middle values (the S//2-th smallest,
   1-based: the 25th of 50), never their mean.
+* Per-joint error, reported next to the whole-pose norm: ``e_tj = || x_tj - y_tj ||_2`` (the
+  3-D Euclidean error of joint j, metres) and ``MPJPE(x, y) = mean_t mean_j e_tj``.
+  ``mpjpe_best / mpjpe_median / mpjpe_worst`` follow the same sample rule as ADE and FDE: min /
+  lower median / max of ``MPJPE(x_s, gt)`` over the S samples, each metric choosing its own
+  sample. The sample with the best MPJPE need not be the one with the best ADE:
+  ``mpjpe_best`` is at most (not equal to) the MPJPE of the ADE-best sample. Per frame,
+  ``d_t / J <= mean_j e_tj <= d_t / sqrt(J)`` (Cauchy-Schwarz; equality on the right when every
+  joint has the same error), so ``MPJPE <= ADE / sqrt(J)``: 34 joints put the whole-pose
+  norm at least 5.8 times the MPJPE.
 * Multimodal ground truth: ``mm_gt[b]`` holds the futures of the G_b windows whose last
   observed pose is strictly closer than a threshold (``<``, not ``<=``) to window b's; the set
   contains window b's own future (see :mod:`prediflow.data.multimodal`). For each g in the set
@@ -39,8 +48,11 @@ import torch
 from torch import Tensor
 
 STATS = ("best", "median", "worst")
-BASE_KEYS = tuple(f"{m}_{s}" for m in ("ade", "fde") for s in STATS)
-MM_KEYS = tuple(f"mm{k}" for k in BASE_KEYS)
+ADE_FDE_KEYS = tuple(f"{m}_{s}" for m in ("ade", "fde") for s in STATS)
+MPJPE_KEYS = tuple(f"mpjpe_{s}" for s in STATS)
+# The keys per_window_metrics always returns (the accumulator's base rows).
+BASE_KEYS = (*ADE_FDE_KEYS, *MPJPE_KEYS)
+MM_KEYS = tuple(f"mm{k}" for k in ADE_FDE_KEYS)
 
 # Bound on the number of elements of one (chunk, S, T_p, J, 3) difference tensor for MM metrics.
 _MAX_CHUNK_ELEMENTS = 1 << 25
@@ -106,6 +118,32 @@ def frame_distances(pred: Tensor, gt: Tensor) -> Tensor:
     return torch.linalg.vector_norm(pred - gt, dim=(-2, -1))  # (..., T_p)
 
 
+def joint_distances(pred: Tensor, gt: Tensor) -> Tensor:
+    """Compute the 3-D Euclidean error of every joint in every frame.
+
+    Args:
+        pred: (..., T_p, J, 3) predicted poses.
+        gt: ground-truth poses broadcastable to ``pred``.
+
+    Returns:
+        (..., T_p, J) errors ``|| pred_tj - gt_tj ||_2`` in the units of the inputs (metres);
+        their mean over joints and frames is MPJPE.
+    """
+    return _joint_norms(pred - gt)
+
+
+def _joint_norms(diff: Tensor) -> Tensor:
+    """(..., J, 3) -> (..., J) Euclidean norms of the last axis.
+
+    Three strided multiply-adds instead of ``vector_norm(dim=-1)``: a reduction over an axis of
+    3 is about 5x slower on a CPU than the elementwise form, and this runs on every sample.
+    """
+    x, y, z = diff.unbind(dim=-1)
+    sq = x * x
+    sq.addcmul_(y, y).addcmul_(z, z)
+    return sq.sqrt_()
+
+
 def _multimodal_window(pred_b: Tensor, mm_b: Tensor) -> dict[str, Tensor]:
     """MM metrics of one window: pred_b (S, T_p, J, 3), mm_b (G, T_p, J, 3) -> 0-dim each."""
     S, Tp, J, _ = pred_b.shape
@@ -134,16 +172,20 @@ def per_window_metrics(
 
     Returns:
         Dict of (B,) tensors with keys ``ade_best, ade_median, ade_worst, fde_best,
-        fde_median, fde_worst`` and, with ``mm_gt``, ``mmade_best, mmade_median, mmade_worst,
-        mmfde_best, mmfde_median, mmfde_worst``.
+        fde_median, fde_worst``, ``mpjpe_best, mpjpe_median, mpjpe_worst`` and, with
+        ``mm_gt``, ``mmade_best, mmade_median, mmade_worst, mmfde_best, mmfde_median,
+        mmfde_worst``.
 
     Raises:
         ValueError: on a wrong shape, a non-finite value or an empty multimodal set.
     """
     gt = _check_pred_gt(pred, gt)
     B, S, Tp, J, _ = pred.shape
-    d = frame_distances(pred, gt[:, None])  # (B, S, T_p)
+    diff = pred - gt[:, None]  # (B, S, T_p, J, 3), shared by both conventions
+    d = torch.linalg.vector_norm(diff, dim=(-2, -1))  # (B, S, T_p), as frame_distances
     out = _reduce_samples(d.mean(dim=-1), "ade") | _reduce_samples(d[..., -1], "fde")
+    e = _joint_norms(diff)  # (B, S, T_p, J)
+    out |= _reduce_samples(e.mean(dim=(-2, -1)), "mpjpe")
     if mm_gt is None:
         return out
     if len(mm_gt) != B:

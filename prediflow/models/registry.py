@@ -26,6 +26,7 @@ from prediflow.models.predictors.humanmac import HumanMAC
 from prediflow.models.predictors.swiftdiff import SwiftDiff
 from prediflow.models.predictors.transfusion import TransFusion
 from prediflow.models.refiners.deterministic import DeterministicRefiner
+from prediflow.models.refiners.energy import EnergyRefiner
 from prediflow.models.refiners.flow import FlowRefiner
 from prediflow.models.refiners.gcn import GCNRefiner
 from prediflow.models.refiners.meanflow import MeanFlowRefiner
@@ -43,6 +44,7 @@ NETS: dict[str, dict[str, type[nn.Module]]] = {
         "prediflow.models.refiners.deterministic.DeterministicRefiner": DeterministicRefiner,
         "prediflow.models.refiners.gcn.GCNRefiner": GCNRefiner,
         "prediflow.models.refiners.meanflow.MeanFlowRefiner": MeanFlowRefiner,
+        "prediflow.models.refiners.energy.EnergyRefiner": EnergyRefiner,
     },
 }
 

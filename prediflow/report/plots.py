@@ -21,6 +21,7 @@ from prediflow.report.tables import (
     Getter,
     horizon_keys,
     rank_hist_values,
+    unit_label,
 )
 
 log = logging.getLogger(__name__)
@@ -85,7 +86,7 @@ def plot_horizon(
                         alpha=0.15,
                     )
         ax.set_xlabel("horizon (s)")
-        ax.set_ylabel(f"{METRIC_LABELS.get(metric, metric)} (m)")
+        ax.set_ylabel(f"{METRIC_LABELS.get(metric, metric)} ({unit_label(metric)})")
         ax.grid(alpha=0.3)
     axes[-1].legend(fontsize=7, loc="upper left")
     out_path = Path(out_path)
@@ -169,7 +170,7 @@ def plot_rank_histogram(
 
 
 CURVE_LABELS = {
-    REFINER_METRIC: "val median ADE (m)",
+    REFINER_METRIC: "val median ADE (whole-pose L2, m)",
     "val/loss": "val loss (predictor's training loss)",
 }
 
@@ -177,8 +178,8 @@ CURVE_LABELS = {
 def plot_learning_curves(entries: Sequence[CurveEntry], out_path: str | Path) -> Path | None:
     """Plot every run's validation curve, one panel per metric, one line per run.
 
-    x is optimiser steps taken, y the metric the run is judged on (val median ADE in m for
-    refiner runs, val loss for predictor runs). The grey span is the plateau window (the last
+    x is optimiser steps taken, y the metric the run is judged on (val median whole-pose ADE in
+    m for refiner runs, val loss for predictor runs). The grey span is the plateau window (the last
     quarter of training; one span per distinct run length); a star marks where a run at its
     plateau flattened (``plateau_step``), a cross the last point of a run still improving.
 

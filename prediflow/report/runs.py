@@ -1,9 +1,10 @@
 """Load finished run directories and aggregate seeds.
 
 Every finished training or evaluation job writes one ``metrics.json`` (schema in
-``docs/report.md``). :func:`load_runs` finds them recursively under a multirun directory, and
-:func:`group_runs` merges the seeds of one configuration into a :class:`RunGroup` whose numbers
-are mean ± sample standard deviation (``ddof=1``) over seeds.
+``docs/report.md``). :func:`load_runs` finds them recursively under a multirun directory,
+following symlinked run folders (e.g. a folder of links to the runs to compare; each real run
+counts once), and :func:`group_runs` merges the seeds of one configuration into a
+:class:`RunGroup` whose numbers are mean ± sample standard deviation (``ddof=1``) over seeds.
 
 Metric values are addressed by flat keys ``<section>/<name>``: ``test/ade_best``,
 ``val/fde_median``, ``baselines/predictor/ade_best``, ``timing/total_s``.
@@ -14,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +47,8 @@ REFINER_NAMES = {
     ("gcn", False): "GCN Refiner",
     ("meanflow", True): "MeanFlow Refiner (robot)",
     ("meanflow", False): "MeanFlow Refiner",
+    ("energy", True): "Energy Refiner (robot)",
+    ("energy", False): "Energy Refiner",
 }
 # Config keys that differ between seeds of one experiment and so do not split groups.
 SEED_KEYS = ("seed",)
@@ -222,8 +226,41 @@ def read_run(path: Path) -> Run:
     return Run(path=path.parent, config=config, metrics=data)
 
 
+def find_metrics_files(root: str | Path) -> list[Path]:
+    """Every ``metrics.json`` under ``root``, following symlinked folders, sorted by path.
+
+    ``Path.rglob`` does not descend into symlinked directories (Python < 3.13), so a folder of
+    links to runs would look empty. Here each directory is entered once by its real path, so a
+    link back to an ancestor ends the walk instead of looping, and a run reachable both directly
+    and through a link is listed once, under the first path in sorted order. Paths are kept as
+    reached (through the link), not resolved.
+
+    Args:
+        root: a directory.
+
+    Returns:
+        The ``metrics.json`` paths (files or links to files), sorted.
+    """
+    root = Path(root)
+    seen_dirs: set[str] = set()
+    found: dict[str, Path] = {}
+    for dirpath, dirnames, filenames in os.walk(root, followlinks=True):
+        real = os.path.realpath(dirpath)
+        if real in seen_dirs:
+            dirnames[:] = []
+            continue
+        seen_dirs.add(real)
+        dirnames.sort()  # walk in sorted order, so the first path to a shared run is stable
+        if METRICS_FILE in filenames:
+            path = Path(dirpath) / METRICS_FILE
+            found.setdefault(os.path.realpath(path), path)
+    return sorted(found.values())
+
+
 def load_runs(root: str | Path, skip_unfinished: bool = False) -> list[Run]:
     """Find and parse every ``metrics.json`` under ``root`` (recursively, sorted by path).
+
+    Symlinked run folders are followed (:func:`find_metrics_files`).
 
     Args:
         root: a multirun directory, a single run directory, or a ``metrics.json`` file.
@@ -239,7 +276,7 @@ def load_runs(root: str | Path, skip_unfinished: bool = False) -> list[Run]:
     root = Path(root)
     if not root.exists():
         raise FileNotFoundError(f"no such run directory: {root}")
-    files = [root] if root.is_file() else sorted(root.rglob(METRICS_FILE))
+    files = [root] if root.is_file() else find_metrics_files(root)
     runs = []
     for f in files:
         try:

@@ -3,14 +3,15 @@
 ``metrics`` is the dict a run writes to ``metrics.json`` (``tasks/train.py``,
 ``tasks/evaluate.py``, ``tasks/pretrain.py``; schema in ``docs/report.md``). One row goes to
 the model and one to each baseline present (predictor alone, its sample mean, the shrunk
-samples, the held pose, the kNN reference), with ADE and FDE best / median / worst and APD in
-metres. Then come the inference time, the evaluation device, the wall time, the convergence
-verdict and the run's files. Everything is plain text, so it reads the same in a terminal, in a
-redirected log and in CI::
+samples, the held pose, the kNN reference), with ADE and FDE best / median / worst and APD, the
+paper's whole-pose L2 norms in metres (not per-joint errors), and, when the run reports it, the
+per-joint MPJPE best / median / worst in metres next to ADE. Then come the inference time, the
+evaluation device, the wall time, the convergence verdict and the run's files. Everything is
+plain text, so it reads the same in a terminal, in a redirected log and in CI::
 
     results on test (N=4, M=2): SwiftDiff + PrediFlow
-    model                          ADE b / m / w (m)      FDE b / m / w (m)      APD (m)
-    SwiftDiff + PrediFlow          0.188 / 0.219 / 0.253  0.244 / 0.316 / 0.402  1.293
+    model                  ADE b / m / w (whole-pose L2, m)  MPJPE b / m / w (m)    ...
+    SwiftDiff + PrediFlow  0.188 / 0.219 / 0.253             0.035 / 0.041 / 0.047  ...
     ...
 """
 
@@ -33,7 +34,13 @@ BASELINES = (
     ("knn_mean", "kNN reference mean"),
 )
 PARTS = ("best", "median", "worst")
-COLUMNS = ("ADE b / m / w (m)", "FDE b / m / w (m)", "APD (m)")
+COLUMNS = (
+    "ADE b / m / w (whole-pose L2, m)",
+    "FDE b / m / w (whole-pose L2, m)",
+    "APD (whole-pose L2, m)",
+)
+# With MPJPE (metrics.json files written before it have none): next to ADE.
+MPJPE_COLUMN = "MPJPE b / m / w (m)"
 
 
 def format_duration(seconds: float | None) -> str:
@@ -62,6 +69,9 @@ def _triple(block: Mapping[str, Any], metric: str) -> str:
 def metric_rows(metrics: Mapping[str, Any], split: str = "test") -> list[tuple[str, ...]]:
     """``(label, ADE b/m/w, FDE b/m/w, APD)`` rows: the model first, then each baseline.
 
+    When any of the blocks has ``mpjpe_*`` keys, every row is ``(label, ADE b/m/w, MPJPE
+    b/m/w, FDE b/m/w, APD)`` instead (``"-"`` where a block lacks them).
+
     Args:
         metrics: a run's ``metrics.json`` content.
         split: ``"test"`` or ``"val"``. Test baselines sit at the top of each
@@ -72,12 +82,10 @@ def metric_rows(metrics: Mapping[str, Any], split: str = "test") -> list[tuple[s
         (``config.refiner == "none"``) has no separate "predictor alone" row.
     """
     config = metrics.get("config") or {}
-    rows = []
+    blocks: list[tuple[str, Mapping[str, Any]]] = []
     main = metrics.get(split)
     if isinstance(main, Mapping):
-        rows.append(
-            (run_name(config), _triple(main, "ade"), _triple(main, "fde"), _num(main.get("apd")))
-        )
+        blocks.append((run_name(config), main))
     refined = str(config.get("refiner") or "none") != "none"
     predictor = predictor_name(config)
     for key, label in BASELINES:
@@ -91,13 +99,23 @@ def metric_rows(metrics: Mapping[str, Any], split: str = "test") -> list[tuple[s
             label += f" (λ={block['shrink_factor']:g})"
         if key == "knn" and block.get("k") is not None:
             label += f" (K={block['k']})"
-        rows.append((label, _triple(block, "ade"), _triple(block, "fde"), _num(block.get("apd"))))
+        blocks.append((label, block))
+    with_mpjpe = any(f"mpjpe_{p}" in block for _, block in blocks for p in PARTS)
+    rows = []
+    for label, block in blocks:
+        mpjpe = (_triple(block, "mpjpe"),) if with_mpjpe else ()
+        rows.append(
+            (label, _triple(block, "ade"), *mpjpe, _triple(block, "fde"), _num(block.get("apd")))
+        )
     return rows
 
 
 def _table(rows: Sequence[tuple[str, ...]]) -> list[str]:
     """Left-aligned plain-text columns, two spaces apart."""
-    table = [("model", *COLUMNS), *rows]
+    columns = COLUMNS
+    if len(rows[0]) > 1 + len(COLUMNS):  # metric_rows added the MPJPE column
+        columns = (COLUMNS[0], MPJPE_COLUMN, *COLUMNS[1:])
+    table = [("model", *columns), *rows]
     widths = [max(len(r[i]) for r in table) for i in range(len(table[0]))]
     return ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in table]
 

@@ -2,6 +2,14 @@
 
 Tables (see ``docs/report.md``):
 
+Units. ADE, FDE, MMADE, MMFDE, their horizon errors and APD are the paper's **whole-pose L2**
+norm: per frame, the norm of the flattened 3J pose difference, in metres. That is not a
+per-joint error: with J joints it is up to √J times the mean per-joint error (34 joints: 5.8x).
+Headers say "whole-pose L2, m". Runs that report the per-joint mean error (``mpjpe_*`` keys,
+:mod:`prediflow.metrics.displacement`) get an "MPJPE-B/M/W (m)" column next to ADE in
+Tables I-III; older ``metrics.json`` files without it render as before, with no MPJPE column
+(or "–" cells when other runs of the report have one).
+
 - ``improvement`` (Table I): the predictor, the chosen refiner (flow + robot + mean by default)
   and the percentage of improvement ``(pred - ref) / pred * 100`` per metric and B/M/W.
 - ``comparison`` (Table II): every predictor and refiner with its inference time, plus the
@@ -35,9 +43,28 @@ from urllib.parse import quote
 
 from prediflow.report.runs import RunGroup, Stat, predictor_name
 
+# The whole-pose metrics every run reports; the per-joint one joins them when a run has it.
 METRICS = ("ade", "fde", "mmade", "mmfde")
+PER_JOINT = "mpjpe"
 PARTS = ("best", "median", "worst")
-METRIC_LABELS = {"ade": "ADE", "fde": "FDE", "mmade": "MMADE", "mmfde": "MMFDE"}
+METRIC_LABELS = {
+    "ade": "ADE",
+    "fde": "FDE",
+    "mmade": "MMADE",
+    "mmfde": "MMFDE",
+    PER_JOINT: "MPJPE",
+}
+WHOLE_POSE = "whole-pose L2, m"
+UNITS_NOTE = (
+    "Whole-pose L2 (ADE, FDE, MMADE, MMFDE, APD): per frame, the L2 norm of the flattened "
+    "pose difference over all J joints x 3 coordinates, in metres; not a per-joint error (up "
+    "to sqrt(J) times the mean per-joint error)."
+)
+MPJPE_NOTE = (
+    " MPJPE: mean over joints and frames of each joint's 3-D Euclidean error, in metres; like "
+    "ADE, B/M/W is the min / lower median / max over samples, each metric choosing its own "
+    "sample."
+)
 PREDICTOR_ORDER = ("dlow", "humanmac", "transfusion", "swiftdiff")
 # Row order of Table II: predictors, honest baselines, refiners, and PrediFlow last (as the paper).
 REFINER_ORDER = (
@@ -142,12 +169,31 @@ def _getter(group: RunGroup, prefix: str) -> Getter:
     return lambda key: group.get(prefix + key)
 
 
-def _bmw_columns() -> list[Column]:
-    return [Column(f"{METRIC_LABELS[m]}-B/M/W (m)", PARTS) for m in METRICS]
+def unit_label(metric: str) -> str:
+    """The unit of a metric's header: ``"m"`` for MPJPE, ``"whole-pose L2, m"`` otherwise."""
+    return "m" if metric == PER_JOINT else WHOLE_POSE
 
 
-def _bmw_cells(get: Getter) -> list[Cell]:
-    return [Cell(tuple(get(f"{m}_{p}") for p in PARTS)) for m in METRICS]
+def bmw_metrics(groups: Sequence[RunGroup]) -> tuple[str, ...]:
+    """The B/M/W metrics of the tables: ``METRICS``, with MPJPE after ADE when any run has it."""
+    has = any(k.rsplit("/", 1)[-1].startswith(f"{PER_JOINT}_") for g in groups for k in g.stats)
+    return ("ade", PER_JOINT, *METRICS[1:]) if has else METRICS
+
+
+def _units_note(metrics: Sequence[str]) -> str:
+    return UNITS_NOTE + (MPJPE_NOTE if PER_JOINT in metrics else "")
+
+
+def _join_notes(*notes: str) -> str:
+    return " ".join(n for n in notes if n)
+
+
+def _bmw_columns(metrics: Sequence[str] = METRICS) -> list[Column]:
+    return [Column(f"{METRIC_LABELS[m]}-B/M/W ({unit_label(m)})", PARTS) for m in metrics]
+
+
+def _bmw_cells(get: Getter, metrics: Sequence[str] = METRICS) -> list[Cell]:
+    return [Cell(tuple(get(f"{m}_{p}") for p in PARTS)) for m in metrics]
 
 
 def _has_bmw(get: Getter) -> bool:
@@ -244,11 +290,15 @@ def table_improvement(
             title,
             f"no run with refiner={refiner} robot_cond={robot_cond} agg={agg}",
         )
+    metrics = bmw_metrics(groups)
     table = Table(
         "improvement",
         title,
-        _bmw_columns(),
-        note="Improvement = (predictor - refiner) / predictor x 100; bold = improved.",
+        _bmw_columns(metrics),
+        note=_join_notes(
+            "Improvement = (predictor - refiner) / predictor x 100; bold = improved.",
+            _units_note(metrics),
+        ),
     )
     for g in chosen:
         source = _predictor_source(g, groups, split)
@@ -257,11 +307,11 @@ def table_improvement(
         pred_get, _ = source
         ref_get = _getter(g, f"{split}/")
         table.rows.append(
-            Row(predictor_name(g.config), _bmw_cells(pred_get), section=bool(table.rows))
+            Row(predictor_name(g.config), _bmw_cells(pred_get, metrics), section=bool(table.rows))
         )
-        table.rows.append(_group_row(g, _bmw_cells(ref_get)))
+        table.rows.append(_group_row(g, _bmw_cells(ref_get, metrics)))
         cells = []
-        for m in METRICS:
+        for m in metrics:
             vals, bold = [], []
             for p in PARTS:
                 pv, rv = pred_get(f"{m}_{p}"), ref_get(f"{m}_{p}")
@@ -294,7 +344,8 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
         The table (bold = lowest per column part), or :class:`Omitted` if there are no runs.
     """
     title = "Table II: comparison with other predictors and refiners"
-    cols = [Column("Inference Time (s)", fmt=".4g"), *_bmw_columns()]
+    metrics = bmw_metrics(groups)
+    cols = [Column("Inference Time (s)", fmt=".4g"), *_bmw_columns(metrics)]
     with_metrics = [g for g in groups if _has_bmw(_getter(g, f"{split}/"))]
     if not with_metrics:
         return Omitted("comparison", title, f"no run reports {split} metrics")
@@ -306,7 +357,10 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
     )
     for g in preds:
         table.rows.append(
-            _group_row(g, [Cell((_inference_time(g),)), *_bmw_cells(_getter(g, f"{split}/"))])
+            _group_row(
+                g,
+                [Cell((_inference_time(g),)), *_bmw_cells(_getter(g, f"{split}/"), metrics)],
+            )
         )
     # Predictors without their own run, and the predictor-only baselines, from baselines blocks.
     seen = {_cfg(g, "predictor") for g in preds}
@@ -323,7 +377,7 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
                     predictor_name(g.config),
                     [
                         Cell((g.get("timing/predictor_s"),)),
-                        *_bmw_cells(_getter(g, "baselines/predictor/")),
+                        *_bmw_cells(_getter(g, "baselines/predictor/"), metrics),
                     ],
                 )
             )
@@ -334,11 +388,11 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
                 base_rows.append(
                     Row(
                         "Constant pose (last observed frame held)",
-                        [Cell((None,)), *_bmw_cells(get)],
+                        [Cell((None,)), *_bmw_cells(get, metrics)],
                     )
                 )
                 break
-        knn_rows = _knn_rows([*refs, *preds])
+        knn_rows = _knn_rows([*refs, *preds], metrics)
         base_rows.extend(knn_rows)
         done: set[object] = set()
         for g in [*refs, *preds]:
@@ -356,7 +410,9 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
                     if factor.mean in (0.0, 1.0):
                         continue  # the sample mean's row (0) or the predictor's own row (1)
                     label += f" (factor {factor.mean:.2f})"
-                base_rows.append(Row(f"{name} {label}", [Cell((None,)), *_bmw_cells(get)]))
+                base_rows.append(
+                    Row(f"{name} {label}", [Cell((None,)), *_bmw_cells(get, metrics)])
+                )
     for i, r in enumerate(base_rows):
         r.section = i == 0 and bool(table.rows)
     table.rows.extend(base_rows)
@@ -364,7 +420,7 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
         table.rows.append(
             _group_row(
                 g,
-                [Cell((_inference_time(g),)), *_bmw_cells(_getter(g, f"{split}/"))],
+                [Cell((_inference_time(g),)), *_bmw_cells(_getter(g, f"{split}/"), metrics)],
                 section=i == 0 and bool(table.rows),
             )
         )
@@ -381,11 +437,12 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
             "human motion (standardised features) as K samples, and their mean; a reference of "
             "what the data allow, not a competitor (never bold)."
         )
+    notes.append(_units_note(metrics))
     table.note = " ".join(notes)
     return table
 
 
-def _knn_rows(groups: Sequence[RunGroup]) -> list[Row]:
+def _knn_rows(groups: Sequence[RunGroup], metrics: Sequence[str] = METRICS) -> list[Row]:
     """The kNN reference rows (its K samples, then their mean), once per distinct K.
 
     The reference depends on the data and K only, not on the predictor: the first run reporting
@@ -406,7 +463,7 @@ def _knn_rows(groups: Sequence[RunGroup]) -> list[Row]:
         rows.append(
             Row(
                 f"kNN reference ({tag}nearest training futures)",
-                [Cell((None,)), *_bmw_cells(get)],
+                [Cell((None,)), *_bmw_cells(get, metrics)],
                 compare=False,
             )
         )
@@ -415,7 +472,7 @@ def _knn_rows(groups: Sequence[RunGroup]) -> list[Row]:
             rows.append(
                 Row(
                     f"kNN reference mean (of the {tag}futures)",
-                    [Cell((None,)), *_bmw_cells(mean_get)],
+                    [Cell((None,)), *_bmw_cells(mean_get, metrics)],
                     compare=False,
                 )
             )
@@ -450,17 +507,18 @@ def table_aggregation(groups: Sequence[RunGroup], split: str = "test") -> Item:
             "aggregation", title, "needs flow-refiner runs with both agg=mean and agg=all"
         )
     has_apd = any(g.get(f"{split}/apd") is not None for pair in pairs for g in pair)
-    cols = [Column("Aggregation", ("text",), bold_min=False), *_bmw_columns()]
+    metrics = bmw_metrics(groups)
+    cols = [Column("Aggregation", ("text",), bold_min=False), *_bmw_columns(metrics)]
     if has_apd:
         # Higher APD means more diverse, not better: never bolded.
-        cols.append(Column("APD (m)", bold_min=False))
-    table = Table("aggregation", title, cols)
+        cols.append(Column(f"APD ({WHOLE_POSE})", bold_min=False))
+    table = Table("aggregation", title, cols, note=_units_note(metrics))
     for g_all, g_mean in pairs:
         first = len(table.rows)
         source = _predictor_source(g_mean, groups, split)
         if source is not None:
             get = source[0]
-            cells = [Cell(text="N/A"), *_bmw_cells(get)]
+            cells = [Cell(text="N/A"), *_bmw_cells(get, metrics)]
             if has_apd:
                 cells.append(Cell((get("apd"),)))
             table.rows.append(
@@ -468,7 +526,10 @@ def table_aggregation(groups: Sequence[RunGroup], split: str = "test") -> Item:
             )
         for i, g in enumerate((g_all, g_mean)):
             get = _getter(g, f"{split}/")
-            cells = [Cell(text=AGG_LABELS[str(_cfg(g, "agg", "mean"))]), *_bmw_cells(get)]
+            cells = [
+                Cell(text=AGG_LABELS[str(_cfg(g, "agg", "mean"))]),
+                *_bmw_cells(get, metrics),
+            ]
             if has_apd:
                 cells.append(Cell((get("apd"),)))
             table.rows.append(_group_row(g, cells, section=i == 0 and len(table.rows) > 0))
@@ -496,8 +557,8 @@ def table_events(groups: Sequence[RunGroup], split: str = "test") -> Item:
     if not events:
         return Omitted("events", title, f"no run reports {prefix}<event>/<metric> keys")
     names = sorted(events)
-    cols = [Column(f"{e} ADE-M / ADE-W / FDE-M (m)", EVENT_METRICS) for e in names]
-    table = Table("events", title, cols)
+    cols = [Column(f"{e} ADE-M / ADE-W / FDE-M ({WHOLE_POSE})", EVENT_METRICS) for e in names]
+    table = Table("events", title, cols, note=UNITS_NOTE)
     for g in groups:
         if not g.has_prefix(prefix):
             continue
@@ -511,7 +572,7 @@ def table_events(groups: Sequence[RunGroup], split: str = "test") -> Item:
 
 
 EXTRA_METRICS = (
-    ("apd", "APD (m)", False),
+    ("apd", f"APD ({WHOLE_POSE})", False),
     ("penetration_rate", "Penetration rate", True),
     ("residual_spread", "Residual spread", False),
 )
@@ -530,8 +591,10 @@ def table_extras(groups: Sequence[RunGroup], split: str = "test") -> Item:
         table.rows.append(_group_row(g, [Cell((g.get(f"{split}/{k}"),)) for k, _, _ in present]))
     table.bold_best()
     table.note = (
-        "Penetration: share of predicted frames with a joint within eval.penetration_radius of a "
-        "robot link. Residual spread: std over the M residuals relative to their mean's norm."
+        "APD: mean whole-pose L2 distance between pairs of samples (m; higher = more diverse, "
+        "not better). Penetration: share of predicted frames with a joint within "
+        "eval.penetration_radius of a robot link. Residual spread: std over the M residuals "
+        "relative to their mean's norm."
     )
     return table
 
@@ -570,8 +633,11 @@ def table_horizon(groups: Sequence[RunGroup], split: str = "test") -> Item:
     )
     if not cols_keys:
         return Omitted("horizon", title, f"no run reports {split}/<metric>_<h>s_<part> keys")
-    cols = [Column(f"{METRIC_LABELS.get(m, m)}@{h:g}s B/M/W (m)", PARTS) for m, h in cols_keys]
-    table = Table("horizon", title, cols)
+    cols = [
+        Column(f"{METRIC_LABELS.get(m, m)}@{h:g}s B/M/W ({unit_label(m)})", PARTS)
+        for m, h in cols_keys
+    ]
+    table = Table("horizon", title, cols, note=UNITS_NOTE)
     for g in groups:
         h = per_group[g.name]
         if h:

@@ -19,7 +19,7 @@ from prediflow.models.registry import build_net
 
 log = logging.getLogger(__name__)
 
-REFINERS = ("flow", "meanflow", "det", "gcn", "none")
+REFINERS = ("flow", "meanflow", "energy", "det", "gcn", "none")
 
 
 def plain(cfg: Any) -> Any:
