@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	# torch first, pinned: the CPU build 2.13.0 is local; an unpinned torch pulls a CUDA build.
 	$(BIN)/python -m pip install -q torch==2.13.0
+	# The Optuna sweeper is our own plugin (hydra_plugins/); an older venv's hydra-optuna-sweeper
+	# would shadow it.
+	$(BIN)/python -m pip uninstall -y -q hydra-optuna-sweeper
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
@@ -32,7 +35,7 @@ test-fast: $(STAMP)
 	WANDB_MODE=offline $(BIN)/python -m pytest -m "not slow and not gpu" -q
 
 lint: $(STAMP)
-	$(BIN)/ruff check prediflow tests && $(BIN)/ruff format --check prediflow tests
+	$(BIN)/ruff check prediflow hydra_plugins tests && $(BIN)/ruff format --check prediflow hydra_plugins tests
 
 format: $(STAMP)
-	$(BIN)/ruff format prediflow tests && $(BIN)/ruff check --fix prediflow tests
+	$(BIN)/ruff format prediflow hydra_plugins tests && $(BIN)/ruff check --fix prediflow hydra_plugins tests

@@ -106,7 +106,7 @@ def test_swiftdiff_student_study_is_multi_objective_and_resumes(tmp_path) -> Non
             "experiment=tiny",
             f"hydra.sweeper.n_trials={n_trials}",
             # TPE models the study from a single trial: the case that hung optuna 2.10's
-            # multi-objective TPE after the first trial (optuna#3670).
+            # multi-objective TPE after the first trial (optuna#3670); Optuna >= 4 needs no patch.
             "hydra.sweeper.sampler.n_startup_trials=1",
             f"hydra.sweep.dir={tmp_path / sweep}",
         ]
