@@ -12,6 +12,8 @@ def main(cfg: DictConfig) -> float | None:
     from prediflow.tasks.train import run
 
     metrics, _ = run(cfg)
+    if "rank" in metrics:  # a DDP rank other than 0: rank 0 reports and returns the objective
+        return None
     report_results(metrics, cfg.paths.output_dir)
     return objective(cfg, metrics)
 

@@ -97,7 +97,10 @@ class PlateauStop(L.Callback):
         verdict = plateau_verdict(
             self.steps, self.values, self.window_frac, self.tol, self.monitor
         )
-        if verdict["plateau"] and step >= self.min_steps and not trainer.should_stop:
+        stop = bool(verdict["plateau"]) and step >= self.min_steps
+        # Under DDP every rank must stop at the same step (any rank's verdict stops all).
+        stop = trainer.strategy.reduce_boolean_decision(stop, all=False)
+        if stop and not trainer.should_stop:
             self.stopped_step = step
             trainer.should_stop = True
             log.info(

@@ -109,6 +109,7 @@ class PredictorModule(L.LightningModule):
             on_step=True,
             on_epoch=True,
             batch_size=batch["human"].shape[0],
+            sync_dist=True,  # DDP: the global batch's loss, not rank 0's share
         )
         return loss
 
@@ -120,13 +121,23 @@ class PredictorModule(L.LightningModule):
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         gen = torch.Generator(device=self.device).manual_seed(batch_idx)
         loss = self.trainee.loss(flatten_poses(batch["human"]), generator=gen)
-        self.log("val/loss", loss, prog_bar=True, batch_size=batch["human"].shape[0])
+        # sync_dist: under DDP the logged value (and a plateau stop on it) is the mean of all
+        # ranks' shares of the split, the same on every rank.
+        self.log(
+            "val/loss", loss, prog_bar=True, batch_size=batch["human"].shape[0], sync_dist=True
+        )
         model = self.trained()
         if self.val_n and isinstance(model, Predictor):
             human = batch["human"]  # (B, T_o + T_p, J, 3)
             metrics = sample_metrics(model, human, self.val_n, gen)
             for key, value in metrics.items():
-                self.log(f"val/{key}", value, prog_bar=key == "ade_median", batch_size=len(human))
+                self.log(
+                    f"val/{key}",
+                    value,
+                    prog_bar=key == "ade_median",
+                    batch_size=len(human),
+                    sync_dist=True,
+                )
 
     def configure_optimizers(self) -> dict[str, Any]:
         params = [p for p in self.trainee.parameters() if p.requires_grad]

@@ -136,6 +136,7 @@ class RefinerModule(L.LightningModule):
             on_step=True,
             on_epoch=True,
             batch_size=f["y"].shape[0],
+            sync_dist=True,  # DDP: the global batch's loss, not rank 0's share
         )
         return loss
 
@@ -165,10 +166,11 @@ class RefinerModule(L.LightningModule):
         self.val_metrics.update(pred, human[:, model.t_obs :])
 
     def on_validation_epoch_end(self) -> None:
-        values = self.val_metrics.compute()
+        values = self.val_metrics.compute()  # already reduced over DDP ranks (sum/count)
         self.val_metrics.reset()
+        # sync_dist averages equal values across ranks: a no-op that keeps Lightning quiet.
         for key in ("ade_best", "ade_median", "ade_worst", "fde_best", "fde_median", "fde_worst"):
             if key in values:
-                self.log(f"val/{key}", values[key], prog_bar=key == "ade_median")
+                self.log(f"val/{key}", values[key], prog_bar=key == "ade_median", sync_dist=True)
         if "ade_best" in values:
-            self.log("val/ade", values["ade_best"])
+            self.log("val/ade", values["ade_best"], sync_dist=True)

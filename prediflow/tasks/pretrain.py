@@ -18,7 +18,7 @@ import copy
 import itertools
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,15 @@ from torch import Tensor, nn
 
 from prediflow.data.cachefs import cache_lock
 from prediflow.lit.checkpoints import check_data_signature, load_model_file, save_model_file
+from prediflow.lit.distributed import (
+    RankSeed,
+    accelerator_defaults,
+    check_launch,
+    leave_process_group,
+    process_rank,
+    single_process,
+    wait_for_rank_zero,
+)
 from prediflow.lit.plateau import plateau_from_config
 from prediflow.lit.predictor_module import PredictorModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
@@ -86,13 +95,16 @@ def _trainer(
     }
     # Own CSV + W&B logs for a stage trained inside another run; progress lines (issue #20).
     loggers, callbacks = stage_logging(cfg, out_dir, loggers, callbacks)
-    return instantiate(
+    trainer = instantiate(
         cfg.trainer,
+        **accelerator_defaults(cfg.trainer),
         **kwargs,
         logger=loggers,
-        callbacks=[ckpt, *callbacks],
+        callbacks=[ckpt, RankSeed(int(cfg.seed)), *callbacks],
         plugins=[SafeCheckpointIO()],
     )
+    check_launch(trainer)
+    return trainer
 
 
 def fit_stage(
@@ -209,8 +221,8 @@ def train_predictor(
         {"teacher": pcfg["teacher"], "stage": "one_step_teacher", "train": tcfg.get("one_step")},
         cfg,
         dm,
-        lambda: _distil(
-            cfg,
+        lambda stage_cfg: _distil(
+            stage_cfg,
             dm,
             copy.deepcopy(teacher),
             teacher,
@@ -285,27 +297,45 @@ def _distil(
 
 
 def _cached_stage(
-    key_cfg: dict[str, Any], cfg: DictConfig, dm: Any, build: Any, arch_cfg: dict[str, Any]
+    key_cfg: dict[str, Any],
+    cfg: DictConfig,
+    dm: Any,
+    build: Callable[[DictConfig], nn.Module],
+    arch_cfg: dict[str, Any],
 ) -> nn.Module:
-    """Cache an intermediate model (e.g. the one-step teacher) under a ``ckpt=auto`` key."""
+    """Cache an intermediate model (e.g. the one-step teacher) under a ``ckpt=auto`` key.
+
+    ``build(cfg)`` trains it when it is missing, with a one-process trainer (under DDP, rank 0
+    trains it once; the other ranks wait for the file).
+    """
     name = f"{arch_cfg.get('name', 'model')}_{key_cfg['stage']}"
     path = predictor_cache_path(
         {"name": name, **key_cfg}, cfg.paths.cache_dir, dm.signature(), training_recipe(dm)
     )
     dims = dims_of(dm)
+
+    def read() -> nn.Module | None:
+        if not path.is_file():
+            return None
+        try:
+            blob = load_model_file(path)
+            check_data_signature(blob, dm.signature(), path)
+            # Rebuilt from the current architecture config, never from the file's.
+            model = build_predictor_net(arch_cfg, dims)
+            model.load_state_dict(blob["predictor"])
+            return model
+        except (ValueError, RuntimeError) as err:
+            log.warning("cached stage %s is unusable (%s): training it again", path, err)
+            path.unlink(missing_ok=True)
+            return None
+
+    if process_rank() > 0:
+        return wait_for_rank_zero(read, lambda: predictor_lock(path), str(path))
     with predictor_lock(path):
-        if path.is_file():
-            try:
-                blob = load_model_file(path)
-                check_data_signature(blob, dm.signature(), path)
-                # Rebuilt from the current architecture config, never from the file's.
-                model = build_predictor_net(arch_cfg, dims)
-                model.load_state_dict(blob["predictor"])
-                return model
-            except (ValueError, RuntimeError) as err:
-                log.warning("cached stage %s is unusable (%s): training it again", path, err)
-                path.unlink(missing_ok=True)
-        model = build()
+        cached = read()
+        if cached is not None:
+            return cached
+        model = build(single_process(cfg))
         save_model_file(
             path,
             "predictor",
@@ -348,6 +378,11 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
     if ckpt is None:
         raise ValueError("predictor.ckpt is null: give a model file path or 'auto'")
     path = predictor_cache_path(pcfg, cfg.paths.cache_dir, dm.signature(), training_recipe(dm))
+    # Under DDP the other ranks never train it: rank 0 does, once, in one process.
+    if process_rank() > 0:
+        return wait_for_rank_zero(
+            lambda: _read_cached(path, dm), lambda: predictor_lock(path), str(path)
+        )
     # One process trains a missing predictor; another one started meanwhile waits, then reads it.
     with predictor_lock(path):
         cached = _read_cached(path, dm)
@@ -356,7 +391,7 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
         log.info(
             "no cached %s predictor for this data/config: training it (%s)", pcfg["name"], path
         )
-        predictor = train_predictor(pcfg, cfg, dm, training_dir(path))
+        predictor = train_predictor(pcfg, single_process(cfg), dm, training_dir(path))
         save_model_file(
             path, "predictor", {"predictor": pcfg}, dm.signature(), dims_of(dm), predictor
         )
@@ -421,7 +456,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Train (``mode=train``) or load (``mode=eval``) a predictor and evaluate it.
 
     Writes ``<run dir>/metrics.json`` (same schema as the refiner runs, ``config.refiner="none"``)
-    and ``<run dir>/checkpoints/predictor.pt``.
+    and ``<run dir>/checkpoints/predictor.pt``. Under DDP only rank 0 writes and evaluates; the
+    other ranks return ``({"rank": r}, objects)`` (:mod:`prediflow.lit.distributed`).
     """
     from prediflow.tasks.train import evaluate_model, run_summary, setup_data
 
@@ -443,6 +479,11 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             loggers=loggers or None,
             callbacks=[c for c in build_callbacks(cfg) if not isinstance(c, ModelCheckpoint)],
         )
+        # DDP: every rank leaves the process group; rank 0 alone saves and evaluates.
+        rank = leave_process_group()
+        if rank != 0:
+            close_loggers(loggers)
+            return {"rank": rank}, {"datamodule": dm}
         path = save_model_file(
             out_dir / "checkpoints" / "predictor.pt",
             "predictor",
@@ -461,6 +502,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
                 )
         log.info("predictor saved to %s", path)
     elif cfg.mode == "eval":
+        if process_rank() != 0:  # a rank started by SLURM or torchrun: rank 0 evaluates
+            return {"rank": process_rank()}, {"datamodule": dm}
         predictor = obtain_predictor(cfg, dm)
     else:
         raise ValueError(f"mode must be 'train' or 'eval', got {cfg.mode!r}")

@@ -28,12 +28,19 @@ from omegaconf import DictConfig
 
 from prediflow.evaluation import choose_shrink, evaluate_split, time_pipeline
 from prediflow.lit.checkpoints import load_model_file, save_model_file
+from prediflow.lit.distributed import (
+    RankSeed,
+    accelerator_defaults,
+    check_launch,
+    leave_process_group,
+    process_rank,
+)
 from prediflow.lit.heartbeat import ProgressLog
 from prediflow.lit.plateau import plateau_from_config
 from prediflow.lit.refiner_module import RefinerModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
 from prediflow.models.predictors.base import FrozenPredictor
-from prediflow.pipeline import PrediFlow
+from prediflow.pipeline import Deployment, PrediFlow
 from prediflow.report.summary import format_duration
 from prediflow.tasks.build import (
     build_refiner_net,
@@ -171,6 +178,10 @@ def evaluate_model(
 def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Train and evaluate one refiner configuration.
 
+    Under DDP (``trainer=ddp``) only global rank 0 saves the model file, evaluates and writes
+    ``metrics.json``; the other ranks return ``({"rank": r}, objects)`` after ``fit``
+    (:mod:`prediflow.lit.distributed`).
+
     Returns:
         ``(metrics, objects)``: the content of ``metrics.json`` and the built objects.
     """
@@ -195,7 +206,13 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     reseed(int(cfg.seed), dm)
     refiner = build_refiner_net(cfg.refiner, dims, robot_cond)
     model = PrediFlow(
-        predictor, refiner, dims["t_obs"], dims["t_pred"], dims["n_coeffs"], robot_cond
+        predictor,
+        refiner,
+        dims["t_obs"],
+        dims["t_pred"],
+        dims["n_coeffs"],
+        robot_cond,
+        deploy=Deployment.from_config(plain(cfg.get("deploy"))),
     )
     objects: dict[str, Any] = {"datamodule": dm, "model": model}
     loggers: list[Any] = []
@@ -228,10 +245,17 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         epoch_ckpt = EpochCheckpoint(ckpt_dir, fingerprint)
         trainer = instantiate(
             cfg.trainer,
+            **accelerator_defaults(cfg.trainer),
             logger=loggers or False,
-            callbacks=[*build_callbacks(cfg), *plateau_callbacks(cfg), epoch_ckpt],
+            callbacks=[
+                *build_callbacks(cfg),
+                *plateau_callbacks(cfg),
+                epoch_ckpt,
+                RankSeed(int(cfg.seed)),
+            ],
             plugins=[SafeCheckpointIO()],
         )
+        check_launch(trainer)
         ckpt_path = cfg.get("ckpt_path") or auto_resume(cfg, ckpt_dir, fingerprint)
         trainer.fit(module, datamodule=dm, ckpt_path=ckpt_path, weights_only=True)
         objects.update(module=module, trainer=trainer)
@@ -240,6 +264,11 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             raise KeyboardInterrupt(
                 "training interrupted; resume with ckpt_path=<run>/checkpoints/last.ckpt"
             )
+        # DDP: every rank leaves the process group, then rank 0 alone writes and evaluates.
+        leave_process_group()
+        if not trainer.is_global_zero:
+            close_loggers(loggers)
+            return {"rank": trainer.global_rank}, objects
         eval_model = module.eval_model()
         save_model_file(
             out_dir / "checkpoints" / "prediflow.pt",
@@ -250,6 +279,9 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
             predictor,
             eval_model.refiner,
         )
+    if "trainer" not in objects and process_rank() != 0:
+        # A rank started by SLURM or torchrun with no fit to join: rank 0 evaluates.
+        return {"rank": process_rank()}, objects
     if cfg.get("trainer", {}).get("fast_dev_run"):
         metrics = {"config": run_summary(cfg), "fast_dev_run": True}
         write_json(out_dir / "metrics.json", metrics)
