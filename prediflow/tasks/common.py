@@ -167,7 +167,8 @@ def stage_logging(
         bar on a terminal, heartbeat lines otherwise).
     """
     from lightning.pytorch.callbacks import ProgressBar
-    from lightning.pytorch.loggers import CSVLogger
+
+    from prediflow.lit.csv_logger import ResumableCSVLogger
 
     callbacks = list(callbacks or [])
     progress = (cfg.get("callbacks") or {}).get("progress")
@@ -176,7 +177,7 @@ def stage_logging(
         callbacks.append(instantiate(progress))
     if loggers is not None:
         return list(loggers), callbacks
-    own: list[Any] = [CSVLogger(str(out_dir), name="csv", version="")]
+    own: list[Any] = [ResumableCSVLogger(str(out_dir), name="csv", version="")]
     wandb = (cfg.get("logger") or {}).get("wandb")
     if wandb is not None and "_target_" in wandb:
         label = run_label(str(cfg.get("task_name", "run")), hydra_override_dirname())

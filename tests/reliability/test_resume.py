@@ -3,6 +3,7 @@ and the same metrics whether the predictor was trained in the run or read from t
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -78,6 +79,13 @@ def test_interrupted_run_resumes_bit_exactly(tmp_path, cache_dir) -> None:
     assert objects["trainer"].current_epoch == 3
     assert resumed["test"] == reference["test"]
     assert resumed["val"] == reference["val"]
+    # The learning curve keeps the rows logged before the interruption.
+    assert logged_epochs(out) == logged_epochs(tmp_path / "ref") == {0, 1, 2}
+
+
+def logged_epochs(run: Path) -> set[int]:
+    with open(run / "csv" / "metrics.csv", newline="") as f:
+        return {int(float(r["epoch"])) for r in csv.DictReader(f) if r.get("epoch")}
 
 
 def test_run_killed_during_evaluation_does_not_retrain(tmp_path, cache_dir, caplog) -> None:
