@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from lightning.pytorch.loggers import WandbLogger
+
 from prediflow.report.summary import format_summary, metric_rows, run_files, timing_line
 from prediflow.tasks.common import build_loggers, paper_recipe_warning, run_label
 from tests.conftest import compose_cfg
@@ -105,7 +107,7 @@ def test_run_label_and_the_wandb_run_is_named_after_the_overrides(tmp_path) -> N
         ["experiment=tiny", "logger=default", "refiner=det", f"paths.output_dir={tmp_path}"],
     )
     assert cfg.logger.wandb.name is None
-    wandb = [lg for lg in build_loggers(cfg) if type(lg).__name__ == "WandbLogger"]
+    wandb = [lg for lg in build_loggers(cfg) if isinstance(lg, WandbLogger)]
     assert len(wandb) == 1 and wandb[0]._experiment is None  # nothing started yet
     assert wandb[0]._name.startswith("train ") and "refiner=det" in wandb[0]._name
 

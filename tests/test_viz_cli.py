@@ -74,6 +74,18 @@ def test_bad_input_is_a_clear_error(run_dir: Path, cache_dir: Path, tmp_path, ca
     assert not list(tmp_path.glob("*.png"))
 
 
+def test_comparison_figure_of_two_models(run_dir: Path, cache_dir: Path, tmp_path) -> None:
+    model_file = run_dir / "checkpoints" / "prediflow.pt"
+    args = [str(run_dir), str(model_file), "--cache-dir", str(cache_dir), "--out", str(tmp_path)]
+    png = tmp_path / "docs" / "fig5.png"
+    figure = ["--figure", str(png), "--windows", "1", "--frames", "2", "--samples", "2"]
+    assert viz_main([*args, *figure]) == 0
+    # rows: SwiftDiff alone, then each model (here the same one twice), 2 frames each
+    image = _nonempty_image(png)
+    assert image.size[1] > image.size[0]
+    assert viz_main(args) == 2  # several models only side by side in the figure
+
+
 def test_report_links_the_pictures(run_dir: Path, cache_dir: Path, tmp_path) -> None:
     viz = run_dir / "viz"
     if not list(viz.glob("*.png")):  # this test alone: draw one window

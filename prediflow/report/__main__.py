@@ -7,6 +7,12 @@ left in the runs' ``viz/`` folders. It prints the Markdown tables to stdout and 
 line per run to the log (stderr). With ``--readme FILE`` the Markdown tables also replace the
 block between ``<!-- report:begin -->`` and ``<!-- report:end -->`` in FILE (e.g. README.md),
 with the command that produced them.
+
+A sweep dir of ``hydra/sweeper=optuna`` (its ``optimization_results.yaml`` names the study; or
+``--study-storage URL --study-name NAME``) also gets ``study.md`` and ``study.png`` (objective
+vs α per depth, parameter importances, best trial) or ``pareto.png`` (the Pareto front of a
+multi-objective study); see :mod:`prediflow.report.study`. A study without finished runs'
+``metrics.json`` is still rendered.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from pathlib import Path
 
 from prediflow.report.curves import learning_curves, verdict_line
 from prediflow.report.runs import MetricsFileError, RunGroup, group_runs, load_runs
+from prediflow.report.study import StudyError, find_study, write_study_report
 from prediflow.report.tables import (
     build_tables,
     pictures_markdown,
@@ -100,6 +107,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--no-plot", action="store_true", help="do not write horizon.png or learning_curves.png"
     )
     p.add_argument(
+        "--study-storage",
+        default=None,
+        help="Optuna storage URL of the sweep's study (default: optimization_results.yaml)",
+    )
+    p.add_argument("--study-name", default=None, help="the study's name in that storage")
+    p.add_argument(
         "--readme",
         type=Path,
         default=None,
@@ -117,18 +130,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         log.error("unknown --format %s (choose from md, tex, csv)", ",".join(unknown))
         return 2
+    out = args.out or (args.root if args.root.is_dir() else args.root.parent)
+    try:
+        study = report_study(args, out)
+    except StudyError as err:
+        log.error("%s", err)
+        return 2
     try:
         runs = load_runs(args.root, skip_unfinished=args.skip_unfinished)
     except (FileNotFoundError, MetricsFileError) as err:
-        log.error("%s", err)
-        return 2
+        if study is not None and isinstance(err, FileNotFoundError):
+            runs = []
+        else:
+            log.error("%s", err)
+            return 2
+    if not runs and study is not None:
+        log.info("no metrics.json under %s: the study only", args.root)
+        sys.stdout.write(study)
+        return 0
     if not runs:
         log.error("no metrics.json under %s", args.root)
         return 2
     groups = group_runs(runs)
     log.info("%d runs in %d configurations under %s", len(runs), len(groups), args.root)
     items = build_tables(groups, args.split, args.refiner, args.robot_cond, args.agg)
-    out = args.out or (args.root if args.root.is_dir() else args.root.parent)
     out.mkdir(parents=True, exist_ok=True)
     for fmt in formats:
         path = out / f"tables.{fmt}"
@@ -161,7 +186,24 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         log.info("updated %s", args.readme)
     sys.stdout.write(markdown)
+    if study is not None:
+        sys.stdout.write(f"\n{study}")
     return 0
+
+
+def report_study(args: argparse.Namespace, out: Path) -> str | None:
+    """Render the sweep's Optuna study into ``out``, if it has one; return its Markdown.
+
+    Raises:
+        StudyError: a study is named but cannot be read.
+    """
+    source = find_study(args.root, args.study_storage, args.study_name)
+    if source is None:
+        return None
+    report = write_study_report(source, out, plot=not args.no_plot)
+    for path in report.files:
+        log.info("wrote %s", path)
+    return report.markdown
 
 
 if __name__ == "__main__":

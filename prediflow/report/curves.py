@@ -65,12 +65,15 @@ class CurveEntry:
         curve: its validation curve, or None if the run left none.
         verdict: its convergence verdict
             (:func:`prediflow.metrics.convergence.plateau_verdict`).
+        family: the panel it is drawn in (:func:`prediflow.report.style.family_of`); empty
+            for one panel per metric.
     """
 
     label: str
     run_dir: Path
     curve: Curve | None
     verdict: dict[str, Any]
+    family: str = ""
 
 
 def val_metric(config: Mapping[str, Any]) -> str:
@@ -225,6 +228,8 @@ def learning_curves(groups: Sequence[Any]) -> list[CurveEntry]:
     Returns:
         The entries, group by group, seed by seed.
     """
+    from prediflow.report.style import family_of
+
     entries = []
     for group in groups:
         for run in group.runs:
@@ -238,7 +243,7 @@ def learning_curves(groups: Sequence[Any]) -> list[CurveEntry]:
                 stored = curve_verdict(curve, metric, where=run.path)
             seed = run.config.get("seed")
             label = group.name if seed is None else f"{group.name}, seed {seed}"
-            entries.append(CurveEntry(label, run.path, curve, stored))
+            entries.append(CurveEntry(label, run.path, curve, stored, family_of(run.config)))
     return entries
 
 

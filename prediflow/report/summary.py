@@ -66,11 +66,10 @@ def _triple(block: Mapping[str, Any], metric: str) -> str:
     return " / ".join(_num(block.get(f"{metric}_{part}")) for part in PARTS)
 
 
-def metric_rows(metrics: Mapping[str, Any], split: str = "test") -> list[tuple[str, ...]]:
-    """``(label, ADE b/m/w, FDE b/m/w, APD)`` rows: the model first, then each baseline.
-
-    When any of the blocks has ``mpjpe_*`` keys, every row is ``(label, ADE b/m/w, MPJPE
-    b/m/w, FDE b/m/w, APD)`` instead (``"-"`` where a block lacks them).
+def metric_blocks(
+    metrics: Mapping[str, Any], split: str = "test"
+) -> list[tuple[str, Mapping[str, Any]]]:
+    """``(row label, metrics block)`` of the model, then of each baseline present.
 
     Args:
         metrics: a run's ``metrics.json`` content.
@@ -78,8 +77,8 @@ def metric_rows(metrics: Mapping[str, Any], split: str = "test") -> list[tuple[s
             ``baselines.<name>`` block and val ones under its ``val`` key.
 
     Returns:
-        One row per block present, the model's first. A predictor-only run
-        (``config.refiner == "none"``) has no separate "predictor alone" row.
+        One entry per block present, the model's first. A predictor-only run
+        (``config.refiner == "none"``) has no separate "predictor alone" entry.
     """
     config = metrics.get("config") or {}
     blocks: list[tuple[str, Mapping[str, Any]]] = []
@@ -100,6 +99,23 @@ def metric_rows(metrics: Mapping[str, Any], split: str = "test") -> list[tuple[s
         if key == "knn" and block.get("k") is not None:
             label += f" (K={block['k']})"
         blocks.append((label, block))
+    return blocks
+
+
+def metric_rows(metrics: Mapping[str, Any], split: str = "test") -> list[tuple[str, ...]]:
+    """``(label, ADE b/m/w, FDE b/m/w, APD)`` rows: the model first, then each baseline.
+
+    When any of the blocks has ``mpjpe_*`` keys, every row is ``(label, ADE b/m/w, MPJPE
+    b/m/w, FDE b/m/w, APD)`` instead (``"-"`` where a block lacks them).
+
+    Args:
+        metrics: a run's ``metrics.json`` content.
+        split: ``"test"`` or ``"val"`` (see :func:`metric_blocks`).
+
+    Returns:
+        One row per block of :func:`metric_blocks`.
+    """
+    blocks = metric_blocks(metrics, split)
     with_mpjpe = any(f"mpjpe_{p}" in block for _, block in blocks for p in PARTS)
     rows = []
     for label, block in blocks:

@@ -44,7 +44,14 @@ from prediflow.data.datamodule import EVAL_SPLITS
 from prediflow.data.trial import Trial
 from prediflow.data.windows import WindowSpec
 from prediflow.lit.checkpoints import load_model_file, load_pipeline
-from prediflow.tasks.common import apply_threads, resolve_device, write_json
+from prediflow.report.wandb_run import log_run_results
+from prediflow.tasks.common import (
+    apply_threads,
+    build_loggers,
+    close_loggers,
+    resolve_device,
+    write_json,
+)
 
 log = logging.getLogger(__name__)
 
@@ -106,6 +113,11 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     metrics["wall_s"] = time.perf_counter() - start
     out = write_json(Path(cfg.paths.output_dir) / "metrics.json", metrics)
     log.info("metrics written to %s", out)
+    # No experiment logger unless the command adds one (python evaluate.py +logger=wandb ...).
+    loggers = build_loggers(cfg)
+    m, agg, seed = int(run_cfg.eval.m), str(run_cfg.agg), int(cfg.seed)
+    log_run_results(loggers, metrics, model, dm, out.parent, m=m, agg=agg, seed=seed)
+    close_loggers(loggers)
     return metrics, {"datamodule": dm, "model": model}
 
 

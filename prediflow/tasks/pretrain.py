@@ -45,6 +45,7 @@ from prediflow.lit.predictor_module import PredictorModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import PrediFlow
+from prediflow.report.wandb_run import log_run_results
 from prediflow.tasks.build import (
     build_predictor_net,
     config_hash,
@@ -535,5 +536,6 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
 
             metrics["convergence"] = run_convergence(out_dir, predictor_metric(out_dir))
     write_json(out_dir / "metrics.json", metrics)
+    log_run_results(loggers, metrics, model, dm, out_dir, seed=int(cfg.seed))
     close_loggers(loggers)
     return metrics, {"datamodule": dm, "model": model}

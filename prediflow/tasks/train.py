@@ -42,6 +42,7 @@ from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import Deployment, PrediFlow
 from prediflow.report.summary import format_duration
+from prediflow.report.wandb_run import log_run_results
 from prediflow.tasks.build import (
     build_refiner_net,
     check_run_config,
@@ -302,6 +303,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     write_json(out_dir / "metrics.json", metrics)
     for lg in loggers:
         lg.log_metrics({f"test/{k}": v for k, v in metrics["test"].items()})
+    m, agg, seed = int(cfg.eval.m), str(cfg.agg), int(cfg.seed)
+    log_run_results(loggers, metrics, eval_model, dm, out_dir, m=m, agg=agg, seed=seed)
     close_loggers(loggers)
     log.info("metrics written to %s", out_dir / "metrics.json")
     return metrics, objects

@@ -8,6 +8,12 @@ avoidance when the data have event labels (the groups of the per-event evaluatio
 spaced ones. Files go to ``<run>/viz/`` (``--out DIR`` elsewhere), named
 ``<split>_w<index>_<event>.png``; ``python -m prediflow.report`` links them.
 
+``--figure [PNG]`` also writes one figure of the paper's Fig. 5 kind
+(:mod:`prediflow.viz.figure`, default ``<out>/<split>_comparison.png``): per window a row of the
+predictor alone and a row of the same draws refined, then a row per further model given
+(``python -m prediflow.viz RUN_A RUN_B --figure docs/fig.png``: models of the same data, e.g.
+the runs of one table), all on the same windows and frames.
+
 Exit status 0, or 2 on bad input (no model file, a window index out of range).
 """
 
@@ -22,11 +28,14 @@ from pathlib import Path
 
 import torch
 
+from prediflow.viz.figure import write_comparison_figure
 from prediflow.viz.windows import (
+    WindowPrediction,
     check_windows,
     draw_window,
     load_data,
     pick_windows,
+    predict_stages,
     predict_window,
     resolve_model_file,
 )
@@ -52,7 +61,12 @@ def _indices(values: Sequence[str]) -> list[int]:
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse the command line."""
     p = argparse.ArgumentParser(prog="python -m prediflow.viz", description=__doc__.split("\n")[0])
-    p.add_argument("path", type=Path, help="a run directory or a model file (prediflow.pt)")
+    p.add_argument(
+        "path",
+        type=Path,
+        nargs="+",
+        help="a run directory or a model file (prediflow.pt); more of them: rows of --figure",
+    )
     p.add_argument(
         "--windows", nargs="+", default=None, help="window indices of the split (3 17 or 3,17)"
     )
@@ -64,6 +78,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--frames", type=int, default=5, help="panels per PNG strip")
     p.add_argument("--gif", action="store_true", help="also write a GIF per window")
     p.add_argument("--gif-every", type=int, default=4, help="draw every k-th frame in the GIF")
+    p.add_argument(
+        "--figure",
+        nargs="?",
+        const="",
+        default=None,
+        type=str,
+        help="also write the comparison figure (default <out>/<split>_comparison.png)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=None, help="output folder (default: <run>/viz)")
     p.add_argument(
@@ -82,11 +104,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         windows = None if args.windows is None else _indices(args.windows)
-        model_file, run_dir = resolve_model_file(args.path)
+        if len(args.path) > 1 and args.figure is None:
+            raise ValueError("several models are drawn side by side only with --figure")
+        model_file, run_dir = resolve_model_file(args.path[0])
         if args.samples < 1 or args.count < 1:
             raise ValueError("--samples and --count must be >= 1")
         model = load_pipeline(model_file)
         dm, cfg = load_data(model_file, args.cache_dir)
+        others = [other_model(path, dm) for path in args.path[1:]]
         ds = dm.eval_dataset(args.split)
         groups = dm.groups(args.split)
         if windows is None:
@@ -100,11 +125,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     agg = str(args.agg or cfg.get("agg", "mean"))
     out = args.out or run_dir / "viz"
     gen = torch.Generator().manual_seed(args.seed)
+    rows: list[tuple[str, WindowPrediction]] = []
+    fig_gen = torch.Generator().manual_seed(args.seed)
     for i in windows:
         item = ds[i]
         label = None if groups is None else groups[i]
         pred = predict_window(model, item, label, args.samples, m, agg, generator=gen)
         parents = ds.trials[int(item["trial"])].skeleton.parents
+        if args.figure is not None:
+            models = [(model, cfg, m, agg), *others]
+            rows += figure_rows(args.split, item, label, models, args.samples, fig_gen)
         files = draw_window(
             pred,
             parents,
@@ -119,7 +149,75 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         for f in files:
             log.info("wrote %s", f)
+    if args.figure is not None:
+        png = Path(args.figure) if args.figure else out / f"{args.split}_comparison.png"
+        png = write_comparison_figure(
+            rows, parents, dm.robot_links, dm.fps, png, n_frames=args.frames, n_shown=args.samples
+        )
+        log.info("wrote %s", png)
     return 0
+
+
+def model_name(cfg: dict, agg: str) -> str:
+    """The report's row name of a model file's config (``SwiftDiff + PrediFlow``)."""
+    from prediflow.report.runs import run_name
+
+    refiner = str((cfg.get("refiner") or {}).get("name") or "none")
+    summary = {
+        "refiner": refiner,
+        "robot_cond": bool(cfg.get("robot_cond")) and refiner != "none",
+        "predictor": (cfg.get("predictor") or {}).get("name", "predictor"),
+        "agg": agg,
+    }
+    return run_name(summary)
+
+
+def other_model(path: Path, dm: object) -> tuple[object, dict, int, str]:
+    """A further model of ``--figure``: ``(model, config, M, agg)``.
+
+    Raises:
+        ValueError: its data differ from the first model's (other windows would be drawn).
+    """
+    from prediflow.lit.checkpoints import load_model_file
+    from prediflow.pipeline import load_pipeline
+
+    model_file, _ = resolve_model_file(path)
+    blob = load_model_file(model_file)
+    if blob["data_signature"] != dm.signature():
+        raise ValueError(
+            f"{model_file} was trained on other data (signature {blob['data_signature']}) than "
+            f"the first model ({dm.signature()}): the figure needs the same windows"
+        )
+    cfg = blob["config"]
+    m = int(cfg.get("eval", {}).get("m", 1))
+    return load_pipeline(model_file), cfg, m, str(cfg.get("agg", "mean"))
+
+
+def figure_rows(
+    split: str,
+    item: dict,
+    label: str | None,
+    models: list[tuple[object, dict, int, str]],
+    n: int,
+    generator: torch.Generator,
+) -> list[tuple[str, WindowPrediction]]:
+    """One window's rows: the first model's predictor alone, then every model's output.
+
+    Args:
+        split: the split's name; item: the window; label: its event group.
+        models: ``(model, config, M, agg)`` per model, the first one's predictor drawn alone.
+        n: N samples per row; generator: their RNG.
+    """
+    what = f"{split} window {int(item['index'])}" + (f" ({label})" if label else "")
+    rows = []
+    for k, (model, cfg, m, agg) in enumerate(models):
+        coarse, refined = predict_stages(model, item, label, n, m, agg, generator=generator)
+        name = model_name(cfg, agg)
+        if k == 0 and refined is not None:
+            predictor = name.split(" + ")[0]
+            rows.append((f"{what} · {predictor} alone", coarse))
+        rows.append((f"{what} · {name}", coarse if refined is None else refined))
+    return rows
 
 
 if __name__ == "__main__":

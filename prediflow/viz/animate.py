@@ -6,8 +6,9 @@ Coordinates are metres, z up (DESIGN.md §2). Axes limits are fixed from all dat
 aspect is equal, so motion is not distorted and every frame renders the same view.
 
 Rendering uses ``matplotlib.figure.Figure`` directly (no pyplot global state); frames are
-written with ``PillowWriter`` (Pillow ships with matplotlib). Artists are built once and updated
-per frame with ``set_data_3d``, which keeps rendering fast.
+written with ``PillowWriter`` (Pillow ships with matplotlib). Artists are built once (one line
+collection per skeleton) and updated per frame, and an animation has no layout engine (which
+would draw every frame twice), which keeps rendering fast.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 from matplotlib.animation import PillowWriter
 from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 OBS_COLOR = "black"
 GT_COLOR = "tab:green"
@@ -54,6 +56,13 @@ def _bones(parents: Sequence[int], n_joints: int) -> list[tuple[int, int]]:
             f"parents has {len(parents)} entries but the poses have {n_joints} joints"
         )
     return [(int(p), j) for j, p in enumerate(parents) if p >= 0]
+
+
+def cube_limits(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre (3,) and half-width of a cube that holds every (P, 3) point, with a 5 % margin."""
+    lo, hi = points.min(0), points.max(0)
+    half = max(float((hi - lo).max()) / 2, 1e-3) * 1.05
+    return (lo + hi) / 2, half
 
 
 class _Scene:
@@ -96,14 +105,15 @@ class _Scene:
         """T = T_o + T_p frames on the timeline."""
         return self.T_o + self.T_p
 
-    def limits(self) -> tuple[np.ndarray, float]:
-        """Centre (3,) and half-width of a cube that holds every point."""
+    def points(self) -> np.ndarray:
+        """(P, 3) every point of the scene."""
         pts = [self.obs.reshape(-1, 3)]
         pts += [a.reshape(-1, 3) for a in (self.gt, self.samples, self.robot) if a is not None]
-        allp = np.concatenate(pts)
-        lo, hi = allp.min(0), allp.max(0)
-        half = max(float((hi - lo).max()) / 2, 1e-3) * 1.05
-        return (lo + hi) / 2, half
+        return np.concatenate(pts)
+
+    def limits(self) -> tuple[np.ndarray, float]:
+        """Centre (3,) and half-width of a cube that holds every point."""
+        return cube_limits(self.points())
 
     def robot_at(self, t: int) -> np.ndarray | None:
         """(K, 3) robot keypoints at timeline frame ``t`` (clamped to the robot's length)."""
@@ -112,43 +122,67 @@ class _Scene:
         return self.robot[min(t, len(self.robot) - 1)]
 
 
-class _Artists:
-    """The line artists of one 3D axes, built once and updated per frame."""
+def strip_frames(scene: _Scene, n_frames: int) -> list[int]:
+    """Timeline frames of a strip: the last observed one, then evenly spaced predicted ones.
 
-    def __init__(self, ax: Any, scene: _Scene) -> None:
+    Raises:
+        ValueError: ``n_frames < 1``.
+    """
+    if n_frames < 1:
+        raise ValueError(f"n_frames must be >= 1, got {n_frames}")
+    last_obs = scene.T_o - 1
+    if scene.T_p == 0:
+        times = np.linspace(0, last_obs, n_frames)
+    else:
+        times = np.linspace(last_obs, scene.n_frames - 1, n_frames)
+    return [int(t) for t in np.round(times)]
+
+
+class _Artists:
+    """The line collections of one 3D axes, built once and updated per frame.
+
+    One :class:`~mpl_toolkits.mplot3d.art3d.Line3DCollection` per skeleton (the human, each
+    sample) and one for the robot: a handful of artists instead of one per bone, which halves
+    the time a frame takes to render.
+    """
+
+    def __init__(
+        self, ax: Any, scene: _Scene, limits: tuple[np.ndarray, float] | None = None
+    ) -> None:
         self.scene = scene
-        centre, half = scene.limits()
+        centre, half = scene.limits() if limits is None else limits
         ax.set_xlim(centre[0] - half, centre[0] + half)
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_zlim(centre[2] - half, centre[2] + half)
         ax.set_box_aspect((1, 1, 1))
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_zlabel("z (m)")
-        ax.tick_params(labelsize=6)
+        for axis in "xyz":
+            getattr(ax, f"set_{axis}label")(f"{axis} (m)", fontsize=7, labelpad=-2)
+        ax.tick_params(labelsize=6, pad=0)
+        ax.locator_params(nbins=4)  # a few ticks: readable, and fewer texts to draw per frame
         self.ax = ax
-        nb = len(scene.bones)
 
-        def lines(color: str, alpha: float, lw: float, n: int) -> list:
-            return [ax.plot([], [], [], color=color, alpha=alpha, lw=lw)[0] for _ in range(n)]
+        def lines(color: str, alpha: float, lw: float) -> Line3DCollection:
+            coll = Line3DCollection(np.zeros((0, 2, 3)), colors=color, alpha=alpha, linewidths=lw)
+            ax.add_collection3d(coll, autolim=False)  # the limits are fixed above
+            return coll
 
-        self.human = lines(OBS_COLOR, 1.0, 2.0, nb)  # observation, then ground truth
+        self.human = lines(OBS_COLOR, 1.0, 2.0)  # observation, then ground truth
         n_s = 0 if scene.samples is None else len(scene.samples)
         self.samples = [
-            lines(SAMPLE_COLORS[i % len(SAMPLE_COLORS)], 0.55, 1.5, nb) for i in range(n_s)
+            lines(SAMPLE_COLORS[i % len(SAMPLE_COLORS)], 0.55, 1.5) for i in range(n_s)
         ]
-        self.robot_lines = lines(ROBOT_COLOR, 0.9, 3.0, len(scene.robot_links))
+        self.robot_lines = lines(ROBOT_COLOR, 0.9, 3.0)
         self.robot_pts = ax.plot([], [], [], "o", color=ROBOT_COLOR, ms=3)[0]
         self.title = ax.set_title("", fontsize=8)
 
     @staticmethod
-    def _set(lines: list, pose: np.ndarray | None, bones: list[tuple[int, int]]) -> None:
-        for line, (a, b) in zip(lines, bones, strict=True):
-            if pose is None:
-                line.set_data_3d([], [], [])
-            else:
-                seg = pose[[a, b]]  # (2, 3)
-                line.set_data_3d(seg[:, 0], seg[:, 1], seg[:, 2])
+    def _set(
+        coll: Line3DCollection, pose: np.ndarray | None, bones: list[tuple[int, int]]
+    ) -> None:
+        if pose is None or not bones:
+            coll.set_segments(np.zeros((0, 2, 3)))
+        else:
+            coll.set_segments(pose[np.asarray(bones)])  # (n_bones, 2, 3)
 
     def update(self, t: int, fps: float) -> None:
         """Draw timeline frame ``t``."""
@@ -160,12 +194,10 @@ class _Artists:
             k = t - sc.T_o
             human = None if sc.gt is None else sc.gt[k]
             label = f"predicted  t = +{(k + 1) / fps:.2f} s"
-        color = OBS_COLOR if observed else GT_COLOR
-        for line in self.human:
-            line.set_color(color)
+        self.human.set_color(OBS_COLOR if observed else GT_COLOR)
         self._set(self.human, human, sc.bones)
-        for i, lines in enumerate(self.samples):
-            self._set(lines, None if observed else sc.samples[i, t - sc.T_o], sc.bones)
+        for i, coll in enumerate(self.samples):
+            self._set(coll, None if observed else sc.samples[i, t - sc.T_o], sc.bones)
         rob = sc.robot_at(t)
         self._set(self.robot_lines, rob, sc.robot_links)
         if rob is None:
@@ -217,7 +249,9 @@ def animate(
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
     scene = _Scene(human_obs, parents, gt_future, samples, robot, robot_links, max_samples)
-    fig = Figure(figsize=(size, size), dpi=dpi, layout="constrained")
+    # No layout engine: with one, every saved frame is drawn twice (once to lay it out).
+    fig = Figure(figsize=(size, size), dpi=dpi)
+    fig.subplots_adjust(left=0.0, right=0.94, bottom=0.03, top=0.9 if title else 0.95)
     if title:
         fig.suptitle(title, fontsize=8)
     artists = _Artists(fig.add_subplot(projection="3d"), scene)
@@ -273,20 +307,14 @@ def snapshot_strip(
     Raises:
         ValueError: on inconsistent shapes or ``n_frames < 1``.
     """
-    if n_frames < 1:
-        raise ValueError(f"n_frames must be >= 1, got {n_frames}")
     scene = _Scene(human_obs, parents, gt_future, samples, robot, robot_links, max_samples)
-    last_obs = scene.T_o - 1
-    if scene.T_p == 0:
-        times = np.linspace(0, last_obs, n_frames)
-    else:
-        times = np.linspace(last_obs, scene.n_frames - 1, n_frames)
+    times = strip_frames(scene, n_frames)
     fig = Figure(figsize=(size * n_frames, size), dpi=dpi, layout="constrained")
     if title:
         fig.suptitle(title, fontsize=9)
-    for i, t in enumerate(np.round(times).astype(int)):
+    for i, t in enumerate(times):
         artists = _Artists(fig.add_subplot(1, n_frames, i + 1, projection="3d"), scene)
-        artists.update(int(t), fps)
+        artists.update(t, fps)
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_path)

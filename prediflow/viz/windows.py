@@ -178,6 +178,49 @@ def predict_window(
     )
 
 
+def predict_stages(
+    model: Any,
+    item: dict[str, Any],
+    label: str | None,
+    n: int,
+    m: int,
+    agg: str,
+    generator: torch.Generator | None = None,
+) -> tuple[WindowPrediction, WindowPrediction | None]:
+    """The predictor's N coarse samples of one window and the refiner's output from them.
+
+    Both come from one draw (:meth:`~prediflow.pipeline.PrediFlow.sample_dct`), so the second
+    is the refinement of exactly the first, as in the paper's Fig. 5 (SwiftDiff vs PrediFlow).
+
+    Args:
+        model, item, label, n, m, agg, generator: as for :func:`predict_window`.
+
+    Returns:
+        ``(predictor alone, refined)``; ``refined`` is None for a model without a refiner.
+    """
+    t_obs = model.t_obs
+    human = item["human"]  # (T, J, 3)
+    robot = item.get("robot")  # (T, K, 3) or None
+    obs_r = robot[None, :t_obs] if robot is not None and model.needs_robot else None
+    with torch.inference_mode():
+        y_init, y = model.sample_dct(human[None, :t_obs], obs_r, n, m, agg, generator)
+        J = human.shape[1]
+        coarse = model.decode_future(y_init, J)[0]  # (N, T_p, J, 3)
+        refined = model.decode_future(y, J)[0] if model.refiner is not None else None
+
+    def prediction(samples: torch.Tensor) -> WindowPrediction:
+        return WindowPrediction(
+            index=int(item["index"]),
+            label=label,
+            human_obs=human[:t_obs].numpy(),
+            truth=human[t_obs:].numpy(),
+            samples=samples.detach().cpu().numpy(),
+            robot=None if robot is None else robot.numpy(),
+        )
+
+    return prediction(coarse), None if refined is None else prediction(refined)
+
+
 def picture_stem(split: str, pred: WindowPrediction) -> str:
     """File name without suffix, e.g. ``test_w0007_handover_r2h``."""
     label = f"_{pred.label}" if pred.label else ""
