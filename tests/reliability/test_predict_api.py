@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from prediflow.models.predictors import SwiftDiff
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.models.refiners import FlowRefiner
-from prediflow.pipeline import PrediFlow, StreamingPredictor
+from prediflow.pipeline import Deployment, PrediFlow, StreamingPredictor
 
 T_O, T_P, J, K, L = 4, 6, 2, 2, 5
 
@@ -137,7 +137,7 @@ def test_wrong_joint_count_is_refused(model) -> None:
 
 
 @pytest.mark.parametrize("name", ["n", "m"])
-@pytest.mark.parametrize("value", [2.5, 3.0, True, False, "3", None, 0, -1, np.float64(2.0)])
+@pytest.mark.parametrize("value", [2.5, 3.0, True, False, "3", 0, -1, np.float64(2.0)])
 def test_bad_counts_are_value_errors(model, name, value) -> None:
     kwargs = {"n": 2, "m": 2, name: value}
     with pytest.raises(ValueError, match=f"{name} must be an integer >= 1"):
@@ -148,12 +148,27 @@ def test_bad_counts_are_value_errors(model, name, value) -> None:
         StreamingPredictor(model, **kwargs)
 
 
+def test_none_counts_take_the_models_deploy_defaults(model) -> None:
+    # predict() and StreamingPredictor read None as "the model file's deploy.n / deploy.m / agg"
+    # (50, 10, mean unless its preset chose others); sample_dct has no defaults.
+    model.deploy = Deployment(3, 2, "all")
+    try:
+        assert model.predict(obs(), obs(p=K), n=None, m=None, agg=None).shape[1] == 6
+        assert model.predict(obs(), obs(p=K), m=None, agg="mean").shape[1] == 3
+        stream = StreamingPredictor(model, n=None)
+        assert (stream.n, stream.m, stream.agg) == (3, 2, "all")
+        with pytest.raises(ValueError, match="n must be an integer >= 1"):
+            model.sample_dct(obs(), obs(p=K), n=None, m=2)
+    finally:
+        model.deploy = Deployment()
+
+
 def test_numpy_integer_counts_are_accepted(model) -> None:
     out = model.predict(obs(), obs(p=K), n=np.int64(3), m=np.int32(2), agg="all")
     assert out.shape == (2, 6, T_P, J, 3)
 
 
-@pytest.mark.parametrize("agg", ["median", "MEAN", "", None, 1])
+@pytest.mark.parametrize("agg", ["median", "MEAN", "", 1])
 def test_unknown_agg_is_refused_with_or_without_refiner(model, agg) -> None:
     with pytest.raises(ValueError, match='agg must be "mean" or "all"'):
         model.predict(obs(), obs(p=K), n=2, m=2, agg=agg)
