@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import Tensor
 
 from prediflow.flow import flow_matching_loss, integrate, sample_path, sample_times, solver_times
 from prediflow.flow.solver import METHODS
-from prediflow.models.refiners.base import InteractionSETransformerNet, Refiner, SharedInputs
+from prediflow.models.refiners.base import InteractionSETransformerNet, Refiner
 
 
 class FlowRefiner(Refiner):
@@ -124,20 +126,6 @@ class FlowRefiner(Refiner):
             return out
         return (out - y_t) / (1.0 - t).clamp_min(0.05)[:, None, None]
 
-    def shared_velocity(self, y_t: Tensor, t: Tensor, shared: SharedInputs) -> Tensor:
-        """``u_theta`` for B = G M rows whose groups of M adjacent rows share their conditions.
-
-        Args:
-            y_t: (B, L, D) states, the M rows of each coarse prediction adjacent.
-            t: (B,) times, the same for the M rows of a group (the solvers' batch-wide times).
-            shared: ``self.net.shared_inputs`` of the G coarse predictions.
-
-        Returns:
-            (B, L, D) velocities.
-        """
-        t_group = t.reshape(shared.groups, -1)[:, 0]  # (G,) one time per group
-        return self._as_velocity(self.net.forward_shared(y_t, shared, t_group), y_t, t)
-
     def _loss(self, y, y_init, cond_h, cond_r, alpha):
         x1 = alpha * (y - y_init)  # (B, L, D) scaled residual, the "data"
         x0 = torch.randn_like(x1)  # (B, L, D) source noise
@@ -184,19 +172,34 @@ class FlowRefiner(Refiner):
         if x0.shape[0] % Bn:
             raise ValueError(f"x0 has {x0.shape[0]} rows, not a multiple of B N = {Bn}")
         m = x0.shape[0] // Bn
+        x1 = self._transport(x0, self._grouped_net(y_init, cond_h, cond_r, m))  # (B N M, L, D)
+        return (x1 / alpha).reshape(Bn, m, L, D)  # (B N, M, L, D)
+
+    def _grouped_net(
+        self, y_init: Tensor, cond_h: Tensor, cond_r: Tensor | None, m: int
+    ) -> Callable[[Tensor, Tensor], Tensor]:
+        """``net(x (B N M, L, D), time (B N M, ...))`` for the M rows of each coarse prediction.
+
+        With ``share_conditions`` the condition tokens and AdaLN vectors are computed once per
+        coarse prediction and the time of its first row is used for all M (the solvers step
+        every row at the same time); otherwise every input is repeated M times (the original
+        path, kept for parity tests and benchmarks).
+        """
         if self.share_conditions:
             shared = self.net.shared_inputs(y_init, cond_h, cond_r)  # G = B N groups
 
-            def velocity(x: Tensor, t: Tensor) -> Tensor:
-                return self.shared_velocity(x, t, shared)
+            def net(x: Tensor, time: Tensor) -> Tensor:
+                per_group = time.reshape(shared.groups, m, *time.shape[1:])[:, 0]  # (G, ...)
+                return self.net.forward_shared(x, shared, per_group)
 
-        else:  # every input repeated for each of the M rows (the original path)
-            y_rep = y_init.repeat_interleave(m, dim=0)  # (B N M, L, D)
-            h_rep = cond_h.repeat_interleave(m, dim=0)  # (B N M, L, D)
-            r_rep = None if cond_r is None else cond_r.repeat_interleave(m, dim=0)
+            return net
+        y_rep = y_init.repeat_interleave(m, dim=0)  # (B N M, L, D)
+        h_rep = cond_h.repeat_interleave(m, dim=0)  # (B N M, L, D)
+        r_rep = None if cond_r is None else cond_r.repeat_interleave(m, dim=0)
+        return lambda x, time: self.net(x, y_rep, h_rep, r_rep, time)
 
-            def velocity(x: Tensor, t: Tensor) -> Tensor:
-                return self.velocity(x, t, y_rep, h_rep, r_rep)
-
-        x1 = integrate(velocity, x0, self.n_steps, self.solver)  # (B N M, L, D)
-        return (x1 / alpha).reshape(Bn, m, L, D)  # (B N, M, L, D)
+    def _transport(self, x0: Tensor, net: Callable[[Tensor, Tensor], Tensor]) -> Tensor:
+        """Integrate the velocity from the source ``x0`` (t = 0) to t = 1 with the solver."""
+        return integrate(
+            lambda x, t: self._as_velocity(net(x, t), x, t), x0, self.n_steps, self.solver
+        )

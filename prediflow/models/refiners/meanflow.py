@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import Tensor, nn
 
@@ -187,49 +189,13 @@ class MeanFlowRefiner(FlowRefiner):
             errs.append(u - target)
         return adaptive_loss(torch.cat(errs), self.adaptive_p, self.adaptive_c)
 
-    def residuals_from_noise(
-        self,
-        y_init: Tensor,
-        cond_h: Tensor,
-        cond_r: Tensor | None,
-        x0: Tensor,
-        alpha: Tensor,
-    ) -> Tensor:
-        """Step given source noise by the average velocity to unscaled residuals.
+    def _transport(self, x0: Tensor, net: Callable[[Tensor, Tensor], Tensor]) -> Tensor:
+        """Step the average velocity from ``x0`` (t = 0) to 1 in ``n_steps`` intervals.
 
-        The sampler of :meth:`refine` (through :meth:`FlowRefiner._sample_residuals`) and of
-        :mod:`prediflow.export`. With ``share_conditions`` (the default) the condition tokens
-        and robot AdaLN vectors of each coarse prediction are computed once for its M rows
-        (issue #17's shared path); otherwise every input is repeated M times.
-
-        Args:
-            y_init: (B', L, D) coarse predictions (B' = B N).
-            cond_h: (B', L, D) human condition of each coarse prediction.
-            cond_r: (B', L, Dr) robot condition, or None.
-            x0: (B' M, L, D) source noise ``Y_0``, row order (b', m).
-            alpha: the residual scale (``self.alpha``).
-
-        Returns:
-            (B', M, L, D) residuals ``dY = Y_1 / alpha``.
+        The sampler of :meth:`refine` and :mod:`prediflow.export` (through
+        :meth:`FlowRefiner.residuals_from_noise`, with the shared per-coarse-prediction inputs):
+        one step is ``x0 + u(x0, r=1, t=0)``, not the flow's Euler step of ``u(x0, 0, 0)``.
         """
-        Bn, L, D = y_init.shape
-        if x0.shape[0] % Bn:
-            raise ValueError(f"x0 has {x0.shape[0]} rows, not a multiple of B N = {Bn}")
-        m = x0.shape[0] // Bn
-        if self.share_conditions:
-            shared = self.net.shared_inputs(y_init, cond_h, cond_r)  # G = B N groups
-
-            def u_fn(z: Tensor, r: Tensor, t: Tensor) -> Tensor:
-                tr = torch.stack([t, r], dim=-1).reshape(Bn, m, 2)[:, 0]  # (G, 2) per group
-                return self.net.forward_shared(z, shared, tr)
-
-        else:  # every input repeated for each of the M rows
-            y_rep = y_init.repeat_interleave(m, dim=0)  # (B N M, L, D)
-            h_rep = cond_h.repeat_interleave(m, dim=0)  # (B N M, L, D)
-            r_rep = None if cond_r is None else cond_r.repeat_interleave(m, dim=0)
-
-            def u_fn(z: Tensor, r: Tensor, t: Tensor) -> Tensor:
-                return self.average_velocity(z, r, t, y_rep, h_rep, r_rep)
-
-        x1 = mean_flow_sample(u_fn, x0, self.n_steps)  # (B N M, L, D)
-        return (x1 / alpha).reshape(Bn, m, L, D)  # (B N, M, L, D)
+        return mean_flow_sample(
+            lambda z, r, t: net(z, torch.stack([t, r], dim=-1)), x0, self.n_steps
+        )
