@@ -158,7 +158,7 @@ def test_stage_names_and_shown_metrics() -> None:
 def test_stage_logging_adds_progress_and_own_logs_once(tmp_path) -> None:
     cfg = compose_cfg("train", ["callbacks=default", "logger=csv", f"paths.output_dir={tmp_path}"])
     loggers, callbacks = stage_logging(cfg, tmp_path / "stage", None, None)
-    assert [type(lg).__name__ for lg in loggers] == ["CSVLogger"]  # no W&B configured
+    assert [type(lg).__name__ for lg in loggers] == ["ResumableCSVLogger"]  # no W&B configured
     assert loggers[0].log_dir.startswith(str(tmp_path / "stage"))
     assert sum(isinstance(c, Heartbeat) for c in callbacks) == 1
     again, more = stage_logging(cfg, tmp_path / "stage", loggers, callbacks)
