@@ -417,6 +417,7 @@ def test_predict_fuzz_returns_finite_documented_shape_or_clear_error(
     except (ValueError, TypeError) as err:
         assert str(err)
         return
+    n, m, agg = net.deploy.resolve(n, m, agg)  # None: the model's deployment default
     s = int(n) * (int(m) if agg == "all" else 1)
     want = (s, T_P, J, 3) if not lead else (lead[0], s, T_P, J, 3)
     assert isinstance(out, torch.Tensor) and tuple(out.shape) == want
