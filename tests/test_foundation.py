@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zlib
 
 import numpy as np
 import pytest
@@ -19,7 +20,8 @@ SKEL = Skeleton("stick", ("root", "a", "b"), (-1, 0, 1))
 
 
 def make_trial(T: int, tid: str = "t0", split: str = "train", robot: bool = True) -> Trial:
-    rng = np.random.default_rng(abs(hash(tid)) % 2**32)
+    # crc32, not hash(): str hashes are salted per process (PYTHONHASHSEED)
+    rng = np.random.default_rng(zlib.crc32(tid.encode()))
     return Trial(
         human=rng.normal(size=(T, 3, 3)).astype(np.float32),
         fps=60.0,

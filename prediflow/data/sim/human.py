@@ -47,13 +47,6 @@ def _ry(a: np.ndarray) -> np.ndarray:
     return R
 
 
-def _rx(a: np.ndarray) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    R = np.zeros(a.shape + (3, 3))
-    R[..., 0, 0], R[..., 1, 1], R[..., 1, 2], R[..., 2, 1], R[..., 2, 2] = 1.0, c, -s, s, c
-    return R
-
-
 def _rot(R: np.ndarray, v: np.ndarray | list) -> np.ndarray:
     """Rotate a constant (3,) or per-frame (T, 3) vector by (T, 3, 3) rotations."""
     v = np.asarray(v, dtype=np.float64)

@@ -34,16 +34,6 @@ class Layout:
         return np.array([p[0], self.side * p[1], p[2]])
 
     @property
-    def case_lo(self) -> np.ndarray:
-        """Lower corner of the PC case lying on its side (open side up once the panel is off)."""
-        return np.array([0.32, -0.23, 0.0])
-
-    @property
-    def case_hi(self) -> np.ndarray:
-        """Upper corner of the case."""
-        return np.array([0.72, 0.23, 0.20])
-
-    @property
     def home(self) -> np.ndarray:
         """Robot waiting pose of the tool tip, outside the shared space."""
         return self.mirror((0.10, 0.40, 0.42))
@@ -77,10 +67,6 @@ class Layout:
     def robot_seed(self) -> np.ndarray:
         """IK seed: elbow up, wrist down, arm turned towards the person's dominant side."""
         return np.array([np.pi + self.side * 0.87, -1.5, 2.0, -2.1, -np.pi / 2, 0.0])
-
-    def in_shared_zone(self, p: np.ndarray) -> np.ndarray:
-        """Whether tool-tip positions (..., 3) are in the space the person works in (x > 0.3)."""
-        return p[..., 0] > 0.3
 
 
 def solve_targets(robot: RobotModel, targets: np.ndarray, seed: np.ndarray) -> np.ndarray:
