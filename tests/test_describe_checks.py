@@ -243,7 +243,7 @@ def test_handover_config_no_mirror_no_plus_and_hrc_sim_unchanged() -> None:
 
 @pytest.fixture(scope="module")
 def handover_trials() -> tuple[list[Trial], list[Trial]]:
-    from prediflow.data.sources import read_handover
+    from prediflow.data.readers.handover import read_handover
 
     if not HANDOVER.is_dir():
         pytest.skip(f"research-only handover data not available at {HANDOVER}")

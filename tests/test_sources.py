@@ -1,4 +1,4 @@
-"""Tests for prediflow.data.sources (npz, handover, BVH and KTH readers).
+"""Tests for prediflow.data.readers (npz, handover, BVH and KTH readers).
 
 Readers are exercised on synthetic files written here, and on the shared datasets when
 ``<workspace>/shared/data/...`` exists (skipped otherwise: the handover data is research-only
@@ -14,18 +14,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from prediflow.data.sources import (
+from prediflow.data.readers.bvh import read_bvh
+from prediflow.data.readers.bvh_format import bvh_positions, parse_bvh
+from prediflow.data.readers.handover import (
     BODY34,
     GIVER_UPPER_BODY,
     RestrictedUnpickler,
-    bvh_positions,
     load_pickle_restricted,
-    parse_bvh,
-    read_bvh,
     read_handover,
-    read_kth,
-    read_npz,
 )
+from prediflow.data.readers.kth import read_kth
+from prediflow.data.readers.npz import read_npz
 from prediflow.data.trial import Skeleton, Trial, save_trial_dir
 
 SHARED = Path(__file__).parents[1].parent / "shared" / "data"

@@ -4,7 +4,7 @@ _target_: prediflow.data.datamodule.HRCDataModule
 _recursive_: false
 name: bvh
 source:
-  _target_: prediflow.data.sources.read_bvh
+  _target_: prediflow.data.readers.bvh.read_bvh
   root: ${oc.env:PREDIFLOW_BVH,../shared/data/cmu_mocap_131_bvh}
   fps: ${..fps}
 cache_dir: ${paths.cache_dir}/data

@@ -5,7 +5,7 @@ _target_: prediflow.data.datamodule.HRCDataModule
 _recursive_: false
 name: handover
 source:
-  _target_: prediflow.data.sources.read_handover
+  _target_: prediflow.data.readers.handover.read_handover
   root: ${oc.env:PREDIFLOW_HANDOVER,../shared/data/dynamic_handover_h2h}
   fps: ${..fps}
   split_fractions: [0.7, 0.15, 0.15]

@@ -4,7 +4,7 @@ _target_: prediflow.data.datamodule.HRCDataModule
 _recursive_: false
 name: npz
 source:
-  _target_: prediflow.data.sources.read_npz
+  _target_: prediflow.data.readers.npz.read_npz
   root: ???
 cache_dir: null
 fps: 60.0

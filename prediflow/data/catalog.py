@@ -1,12 +1,13 @@
 """Load any dataset by its ``conf/data/<name>.yaml`` name, building or reading its on-disk cache.
 
 A data config names a *source*: a ``_target_`` callable returning ``list[Trial]`` (the simulator,
-or one of the readers in :mod:`prediflow.data.sources`). The trials are cached in the Trial format
+or one of the readers in :mod:`prediflow.data.readers`). The trials are cached in the Trial format
 (:mod:`prediflow.data.trial`) under ``<cache_dir>/<name>-<key>``, where the key
 (:func:`source_key`) hashes :data:`CACHE_VERSION`, the source's declared version
 (:func:`source_version`) and the source config: a changed config or a bumped version never reads
 a stale cache, an edited docstring or refactored reader keeps it, and scripts, notebooks and
-training all see the same trials.
+training all see the same trials. A source that moved keeps its first dotted path in the key
+(:data:`MOVED_SOURCES`), so caches and model files written before the move still match.
 
 The cache heals itself: every file of a cache folder has its sha256 in ``checksums.json``
 (written last); a folder with a missing, truncated or corrupt file is reported (WARNING), deleted
@@ -36,7 +37,31 @@ log = logging.getLogger(__name__)
 #: (see :func:`source_version`).
 CACHE_VERSION = 2
 
+#: Sources whose dotted path moved: old ``_target_`` -> new one. A config naming the old path
+#: (a user's own data YAML, a stored run config) instantiates the new one, and the cache key
+#: hashes the *old* path for both, so dataset caches, predictor caches and the data signature of
+#: model files written before the move keep matching. Add an entry when a source moves; never
+#: remove one. (Issue #18 split ``prediflow.data.sources`` into :mod:`prediflow.data.readers`.)
+MOVED_SOURCES: dict[str, str] = {
+    "prediflow.data.sources.read_npz": "prediflow.data.readers.npz.read_npz",
+    "prediflow.data.sources.read_handover": "prediflow.data.readers.handover.read_handover",
+    "prediflow.data.sources.read_bvh": "prediflow.data.readers.bvh.read_bvh",
+    "prediflow.data.sources.read_kth": "prediflow.data.readers.kth.read_kth",
+}
+_FIRST_PATHS = {new: old for old, new in MOVED_SOURCES.items()}
+
 _warned_unversioned: set[str] = set()
+
+
+def current_target(target: str) -> str:
+    """The dotted path a source ``_target_`` names today (old paths via :data:`MOVED_SOURCES`)."""
+    return MOVED_SOURCES.get(target, target)
+
+
+def key_target(target: str) -> str:
+    """The dotted path a source is hashed under in :func:`source_key`: its first one."""
+    target = current_target(target)
+    return _FIRST_PATHS.get(target, target)
 
 
 def conf_dir() -> Path:
@@ -72,18 +97,20 @@ def source_version(target: str) -> int | str | None:
 
     1. a ``source_version`` attribute of the callable itself;
     2. ``SOURCE_VERSIONS[<callable name>]`` in the module the ``_target_`` names (several
-       sources in one module, e.g. the readers of :mod:`prediflow.data.sources`);
-    3. ``SOURCE_VERSION`` in that module (e.g. the simulator package ``prediflow.data.sim``);
+       sources in one module);
+    3. ``SOURCE_VERSION`` in that module (e.g. the simulator package ``prediflow.data.sim``, or
+       each reader module of :mod:`prediflow.data.readers`);
     4. 2 and 3 in the module that defines the callable, if it is another one.
 
     Args:
-        target: the dotted ``_target_`` path, e.g. ``"prediflow.data.sim.simulate_study"``.
+        target: the dotted ``_target_`` path, e.g. ``"prediflow.data.sim.simulate_study"``
+            (a moved one is looked up at its :func:`current_target`).
 
     Returns:
         The declared version, or ``None`` (logged once as a WARNING) when none is declared or
         the module cannot be imported (instantiating the source then reports why).
     """
-    module_name, _, name = target.rpartition(".")
+    module_name, _, name = current_target(target).rpartition(".")
     try:
         module = importlib.import_module(module_name)
     except (ImportError, ValueError):
@@ -107,9 +134,15 @@ def source_version(target: str) -> int | str | None:
 
 
 def source_key(source: Any) -> str:
-    """Stable short hash of the cache version, the source's declared version and its config."""
+    """Stable short hash of the cache version, the source's declared version and its config.
+
+    The ``_target_`` is hashed as its :func:`key_target`, so an old and a new path of a moved
+    source (:data:`MOVED_SOURCES`) give one key, the key it had before the move.
+    """
     source = _plain(source)
     target = str(source.get("_target_", "")) if isinstance(source, dict) else ""
+    if isinstance(source, dict) and "_target_" in source:
+        source = {**source, "_target_": key_target(target)}
     blob = json.dumps(
         {"v": CACHE_VERSION, "source_version": source_version(target), "source": source},
         sort_keys=True,
@@ -121,7 +154,7 @@ def _instantiate(source: dict) -> list[Trial]:
     """Call the source (the one place a dataset is generated or read from raw files)."""
     from hydra.utils import instantiate
 
-    return list(instantiate(source))
+    return list(instantiate({**source, "_target_": current_target(str(source["_target_"]))}))
 
 
 def _read_cache(folder: Path) -> tuple[list[Trial] | None, str | None]:

@@ -31,7 +31,14 @@ from prediflow.data.cachefs import (
     verify_checksums,
     write_checksums,
 )
-from prediflow.data.catalog import conf_dir, load_source, source_key, source_version
+from prediflow.data.catalog import (
+    MOVED_SOURCES,
+    conf_dir,
+    current_target,
+    load_source,
+    source_key,
+    source_version,
+)
 from prediflow.data.datamodule import HRCDataModule, read_mm_cache
 from prediflow.data.trial import Skeleton, Trial, trials_digest
 
@@ -331,6 +338,64 @@ def test_source_key_follows_the_declared_version_not_the_code(tmp_path, monkeypa
     importlib.reload(module)
     assert source_key(src) != key
     assert source_key(dict(src, n=3)) != key
+
+
+# Keys of these configs as the code before the readers moved (commit 2247bed, when they lived in
+# prediflow.data.sources) computed them: dataset caches, predictor caches and the data signature
+# of model files written then hash them, so they must never change.
+_ROOT = "some/folder"
+_KEYS_BEFORE_THE_MOVE = {
+    "read_npz": ("npz", "afbd8218be50"),
+    "read_handover": ("handover", "58287b929bb6"),
+    "read_bvh": ("bvh", "2862e137b263"),
+    "read_kth": ("kth", "0a299d017360"),
+}
+
+
+@pytest.mark.parametrize("reader", sorted(_KEYS_BEFORE_THE_MOVE))
+def test_moved_readers_keep_the_keys_they_had(reader: str) -> None:
+    module, key = _KEYS_BEFORE_THE_MOVE[reader]
+    old = f"prediflow.data.sources.{reader}"
+    new = f"prediflow.data.readers.{module}.{reader}"
+    assert MOVED_SOURCES[old] == new
+    assert source_key({"_target_": old, "root": _ROOT}) == key
+    assert source_key({"_target_": new, "root": _ROOT}) == key
+    assert source_version(old) == source_version(new) == 1
+    assert source_key({"_target_": new, "root": "other/folder"}) != key
+
+
+def test_moved_sources_name_importable_readers_and_no_shim_module() -> None:
+    for old, new in MOVED_SOURCES.items():
+        module, _, name = new.rpartition(".")
+        assert callable(getattr(importlib.import_module(module), name)), new
+        assert source_version(new) is not None, new
+        assert current_target(old) == new and current_target(new) == new
+    with pytest.raises(ImportError):  # the mapping is the one way in, not a re-exporting module
+        importlib.import_module("prediflow.data.sources")
+
+
+def test_a_config_naming_a_reader_by_its_old_path_reads_the_same_data(tmp_path) -> None:
+    from prediflow.data.trial import save_trial_dir
+
+    root = tmp_path / "trials"
+    save_trial_dir(stub_source(str(tmp_path / "markers")), root)
+    old = make_dm({"_target_": "prediflow.data.sources.read_npz", "root": str(root)}, None)
+    new = make_dm({"_target_": "prediflow.data.readers.npz.read_npz", "root": str(root)}, None)
+    assert old.source_key == new.source_key
+    assert old.signature() == new.signature()  # a model file trained on either loads with both
+    cache = tmp_path / "cache"
+    src = {"_target_": "prediflow.data.sources.read_npz", "root": str(root)}
+    assert_same_trials(load_source(src, cache, "npz"), load_trials_of(root))
+    assert [p.name for p in cache.iterdir() if not p.name.endswith(".lock")] == [
+        f"npz-{source_key(src)}"
+    ]
+
+
+def load_trials_of(root: Path) -> list[Trial]:
+    """The trials of a Trial directory, read with the reader's current path, uncached."""
+    return load_source(
+        {"_target_": "prediflow.data.readers.npz.read_npz", "root": str(root)}, None, "npz"
+    )
 
 
 def test_the_simulator_key_does_not_read_its_source_files(monkeypatch) -> None:

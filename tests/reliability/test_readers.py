@@ -23,7 +23,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from prediflow.data.sources import KTH_SEGMENTS, read_handover, read_kth, read_npz
+from prediflow.data.readers.handover import read_handover
+from prediflow.data.readers.kth import KTH_SEGMENTS, read_kth
+from prediflow.data.readers.npz import read_npz
 from prediflow.data.trial import Skeleton, Trial, save_trial_dir
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "data"
