@@ -12,24 +12,22 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from prediflow.data.describe import (
+from prediflow.data.checks import (
     MAX_SPEED,
     SPIKE_M,
     body_extent,
     bone_lengths,
-    check_lines,
     check_stream,
     check_trials,
     frozen_frames,
     invalid_joints,
     joint_speeds,
     recorded_rate,
-    render,
     spikes,
-    trajectory_line,
     unit_verdict,
     velocity_outliers,
 )
+from prediflow.data.describe import check_lines, render, trajectory_line
 from prediflow.data.trial import Skeleton, Trial
 from tests.conftest import compose_cfg
 
