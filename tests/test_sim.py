@@ -12,7 +12,7 @@ from prediflow.data.sim import simulate_study
 from prediflow.data.sim.probe import interaction_probe
 from prediflow.data.sim.skeleton import JOINT_NAMES
 from prediflow.data.sim.study import assign_subjects
-from prediflow.data.sim.tasks import EVENT_NAMES
+from prediflow.data.sim.timeline import EVENT_NAMES
 from prediflow.data.sim.validate import point_segment_distance, validate_trials
 from prediflow.data.trial import load_trial_dir, save_trial_dir
 

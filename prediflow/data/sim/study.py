@@ -9,10 +9,12 @@ import numpy as np
 
 from prediflow.data.robot import RobotModel
 from prediflow.data.sim.human import synthesize_pose
+from prediflow.data.sim.plan import plan_disassembly
 from prediflow.data.sim.robot_motion import Layout, RobotScript, solve_targets
 from prediflow.data.sim.signals import smooth_noise
 from prediflow.data.sim.skeleton import Subject, hrc_skeleton, sample_subjects
-from prediflow.data.sim.tasks import EVENT_NAMES, Scheduler, plan_disassembly
+from prediflow.data.sim.tasks import Scheduler
+from prediflow.data.sim.timeline import EVENT_NAMES
 from prediflow.data.trial import Trial
 
 log = logging.getLogger(__name__)
@@ -91,7 +93,7 @@ def simulate_trial(
     q = script.render(n_frames, fps)  # (T, Q)
     q = np.clip(q, robot.q_low, robot.q_high)
     keypoints = robot.forward(q)  # (T, K, 3), one batched FK call
-    human = synthesize_pose(subject, sched.human, keypoints[:, -1], n_frames, fps, rng)
+    human = synthesize_pose(subject, sched.person.human, keypoints[:, -1], n_frames, fps, rng)
     if noise_std > 0:
         J = human.shape[1]
         noise = smooth_noise(n_frames, J * 3, 2.0, noise_std / np.sqrt(3.0), rng)
@@ -102,7 +104,7 @@ def simulate_trial(
             "start": int(np.ceil(s["t0"] * fps)),
             "end": min(int(np.ceil(s["t1"] * fps)), n_frames),
         }
-        for s in sched.segments
+        for s in sched.timeline.segments
         if s["t0"] * fps < n_frames
     ]
     meta = {
@@ -111,7 +113,7 @@ def simulate_trial(
         "index": int(index),
         "handed": "right" if subject.handed > 0 else "left",
         "subject_params": subject.to_dict(),
-        "components_done": list(sched.human.meta.get("done", [])),
+        "components_done": list(sched.person.human.meta.get("done", [])),
         "sequence": [c.name for c in plan.components],
         "segments": segments,
         "initiator_rule": "handover_r2h, avoid, assist, wait: robot; handover_h2r: see segments",
@@ -127,7 +129,7 @@ def simulate_trial(
         robot=keypoints.astype(np.float32),
         robot_name=robot.name,
         keypoint_names=robot.keypoint_names,
-        events=sched.events(n_frames, fps),
+        events=sched.timeline.events(n_frames, fps),
         event_names=EVENT_NAMES,
         meta=meta,
     )
