@@ -12,24 +12,22 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from prediflow.data.describe import (
+from prediflow.data.checks import (
     MAX_SPEED,
     SPIKE_M,
     body_extent,
     bone_lengths,
-    check_lines,
     check_stream,
     check_trials,
     frozen_frames,
     invalid_joints,
     joint_speeds,
     recorded_rate,
-    render,
     spikes,
-    trajectory_line,
     unit_verdict,
     velocity_outliers,
 )
+from prediflow.data.describe import check_lines, render, trajectory_line
 from prediflow.data.trial import Skeleton, Trial
 from tests.conftest import compose_cfg
 
@@ -243,7 +241,7 @@ def test_handover_config_no_mirror_no_plus_and_hrc_sim_unchanged() -> None:
 
 @pytest.fixture(scope="module")
 def handover_trials() -> tuple[list[Trial], list[Trial]]:
-    from prediflow.data.sources import read_handover
+    from prediflow.data.readers.handover import read_handover
 
     if not HANDOVER.is_dir():
         pytest.skip(f"research-only handover data not available at {HANDOVER}")
