@@ -10,6 +10,7 @@
 set -euo pipefail
 OUT=${1:?usage: scripts/refactor_check.sh OUT_DIR}
 PY=${PY:-python}
+PY=$(command -v "$PY")  # absolute: the fingerprint step runs from OUT
 mkdir -p "$OUT"
 OUT=$(cd "$OUT" && pwd)
 export OMP_NUM_THREADS=1 WANDB_MODE=offline PREDIFLOW_CACHE="$OUT/cache"
