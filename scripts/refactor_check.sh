@@ -10,7 +10,8 @@
 set -euo pipefail
 OUT=${1:?usage: scripts/refactor_check.sh OUT_DIR}
 PY=${PY:-python}
-PY=$(command -v "$PY")  # absolute: the fingerprint step runs from OUT
+# absolute (the fingerprint step runs from OUT), without resolving a venv's symlink
+case $PY in /*) ;; */*) PY=$PWD/$PY ;; *) PY=$(command -v "$PY") ;; esac
 mkdir -p "$OUT"
 OUT=$(cd "$OUT" && pwd)
 export OMP_NUM_THREADS=1 WANDB_MODE=offline PREDIFLOW_CACHE="$OUT/cache"
