@@ -21,14 +21,8 @@ from optuna.trial import TrialState, create_trial
 
 from hydra_plugins.prediflow_optuna_sweeper._study import write_results
 from prediflow.report.__main__ import main
-from prediflow.report.study import (
-    StudyError,
-    find_study,
-    importances,
-    load_study,
-    param_figure,
-    pareto_figure,
-)
+from prediflow.report.study import importances, param_figure, pareto_figure
+from prediflow.report.study_source import StudyError, find_study, load_study
 
 ALPHA, DEPTH = "optim.alpha_scale", "size.refiner.depth"
 AD_SPACE = {

@@ -1,5 +1,7 @@
 """Tables and plots from finished run directories (``python -m prediflow.report <dir>``)."""
 
+from prediflow.report.cells import Omitted, Table
+from prediflow.report.render import to_csv, to_latex, to_markdown
 from prediflow.report.runs import (
     MetricsFileError,
     Run,
@@ -9,14 +11,7 @@ from prediflow.report.runs import (
     load_runs,
     run_name,
 )
-from prediflow.report.tables import (
-    Omitted,
-    Table,
-    build_tables,
-    to_csv,
-    to_latex,
-    to_markdown,
-)
+from prediflow.report.tables import build_tables
 
 __all__ = [
     "MetricsFileError",

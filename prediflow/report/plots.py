@@ -16,6 +16,8 @@ from pathlib import Path
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from prediflow.report.breakdowns import horizon_keys, rank_hist_values
+from prediflow.report.cells import METRIC_LABELS, METRICS, Getter, unit_label
 from prediflow.report.curves import PREDICTOR_METRIC, REFINER_METRIC, CurveEntry
 from prediflow.report.runs import RunGroup, Stat, predictor_name
 from prediflow.report.style import (
@@ -27,14 +29,6 @@ from prediflow.report.style import (
     readable_ticks,
     run_styles,
     wrap,
-)
-from prediflow.report.tables import (
-    METRIC_LABELS,
-    METRICS,
-    Getter,
-    horizon_keys,
-    rank_hist_values,
-    unit_label,
 )
 
 log = logging.getLogger(__name__)

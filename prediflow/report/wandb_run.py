@@ -132,7 +132,7 @@ def horizon_table(
     metrics: Mapping[str, Any], split: str = "test"
 ) -> tuple[list[str], list[list[Any]]] | None:
     """``(columns, rows)``: best / median / worst per model, metric and horizon, or None."""
-    from prediflow.report.tables import HORIZON_RE
+    from prediflow.report.breakdowns import HORIZON_RE
 
     rows = []
     for label, block in metric_blocks(metrics, split):

@@ -65,7 +65,7 @@ def cube_limits(points: np.ndarray) -> tuple[np.ndarray, float]:
     return (lo + hi) / 2, half
 
 
-class _Scene:
+class Scene:
     """Inputs checked and laid out on one global timeline: observation, then prediction."""
 
     def __init__(
@@ -122,7 +122,7 @@ class _Scene:
         return self.robot[min(t, len(self.robot) - 1)]
 
 
-def strip_frames(scene: _Scene, n_frames: int) -> list[int]:
+def strip_frames(scene: Scene, n_frames: int) -> list[int]:
     """Timeline frames of a strip: the last observed one, then evenly spaced predicted ones.
 
     Raises:
@@ -138,7 +138,7 @@ def strip_frames(scene: _Scene, n_frames: int) -> list[int]:
     return [int(t) for t in np.round(times)]
 
 
-class _Artists:
+class FrameArtists:
     """The line collections of one 3D axes, built once and updated per frame.
 
     One :class:`~mpl_toolkits.mplot3d.art3d.Line3DCollection` per skeleton (the human, each
@@ -147,7 +147,7 @@ class _Artists:
     """
 
     def __init__(
-        self, ax: Any, scene: _Scene, limits: tuple[np.ndarray, float] | None = None
+        self, ax: Any, scene: Scene, limits: tuple[np.ndarray, float] | None = None
     ) -> None:
         self.scene = scene
         centre, half = scene.limits() if limits is None else limits
@@ -207,6 +207,30 @@ class _Artists:
         self.title.set_text(label)
 
 
+def draw_frame(
+    ax: Any, scene: Scene, t: int, fps: float, limits: tuple[np.ndarray, float] | None = None
+) -> FrameArtists:
+    """Draw timeline frame ``t`` of ``scene`` on a 3D axes; return its artists for later frames.
+
+    Args:
+        ax: a 3D axes (``projection="3d"``).
+        scene: the checked inputs.
+        t: frame on the global timeline (observation, then prediction).
+        fps: frame rate of the data in Hz (for the title).
+        limits: centre (3,) and half-width of the axes' cube; default the scene's own.
+    """
+    artists = FrameArtists(ax, scene, limits)
+    artists.update(t, fps)
+    return artists
+
+
+def output_file(out_path: str | Path) -> Path:
+    """``out_path`` as a Path, its folder made."""
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    return out_path
+
+
 def animate(
     human_obs: Any,
     parents: Sequence[int],
@@ -248,18 +272,17 @@ def animate(
     """
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
-    scene = _Scene(human_obs, parents, gt_future, samples, robot, robot_links, max_samples)
+    scene = Scene(human_obs, parents, gt_future, samples, robot, robot_links, max_samples)
     # No layout engine: with one, every saved frame is drawn twice (once to lay it out).
     fig = Figure(figsize=(size, size), dpi=dpi)
     fig.subplots_adjust(left=0.0, right=0.94, bottom=0.03, top=0.9 if title else 0.95)
     if title:
         fig.suptitle(title, fontsize=8)
-    artists = _Artists(fig.add_subplot(projection="3d"), scene)
     frames = list(range(0, scene.n_frames, every))
     if frames[-1] != scene.n_frames - 1:
         frames.append(scene.n_frames - 1)  # always end on the final predicted pose
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
+    artists = draw_frame(fig.add_subplot(projection="3d"), scene, frames[0], fps)
+    out_path = output_file(out_path)
     writer = PillowWriter(fps=max(fps / every, 1.0))
     with writer.saving(fig, str(out_path), dpi):
         for t in frames:
@@ -307,15 +330,13 @@ def snapshot_strip(
     Raises:
         ValueError: on inconsistent shapes or ``n_frames < 1``.
     """
-    scene = _Scene(human_obs, parents, gt_future, samples, robot, robot_links, max_samples)
+    scene = Scene(human_obs, parents, gt_future, samples, robot, robot_links, max_samples)
     times = strip_frames(scene, n_frames)
     fig = Figure(figsize=(size * n_frames, size), dpi=dpi, layout="constrained")
     if title:
         fig.suptitle(title, fontsize=9)
     for i, t in enumerate(times):
-        artists = _Artists(fig.add_subplot(1, n_frames, i + 1, projection="3d"), scene)
-        artists.update(t, fps)
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
+        draw_frame(fig.add_subplot(1, n_frames, i + 1, projection="3d"), scene, t, fps)
+    out_path = output_file(out_path)
     fig.savefig(out_path)
     return out_path

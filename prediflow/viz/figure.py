@@ -24,9 +24,10 @@ from prediflow.viz.animate import (
     OBS_COLOR,
     ROBOT_COLOR,
     SAMPLE_COLORS,
-    _Artists,
-    _Scene,
+    Scene,
     cube_limits,
+    draw_frame,
+    output_file,
     strip_frames,
 )
 from prediflow.viz.windows import WindowPrediction
@@ -76,7 +77,7 @@ def comparison_figure(
     if not rows:
         raise ValueError("comparison_figure needs at least one row")
     scenes = [
-        _Scene(p.human_obs, parents, p.truth, p.samples, p.robot, robot_links, n_shown)
+        Scene(p.human_obs, parents, p.truth, p.samples, p.robot, robot_links, n_shown)
         for _, p in rows
     ]
     # One cube per window, holding every row's points.
@@ -97,7 +98,7 @@ def comparison_figure(
         )
         axes = subfig.subplots(1, n_frames, subplot_kw={"projection": "3d"}, squeeze=False)[0]
         for ax, t in zip(axes, strip_frames(scene, n_frames), strict=True):
-            _Artists(ax, scene, limits[pred.index]).update(t, fps)
+            draw_frame(ax, scene, t, fps, limits[pred.index])
     n_samples = max(min(n_shown, len(p.samples)) for _, p in rows)
     handles = _legend_handles(n_samples)
     fig.legend(
@@ -123,7 +124,6 @@ def write_comparison_figure(
 ) -> Path:
     """Write :func:`comparison_figure` as a PNG (the folder is made); return its path."""
     fig = comparison_figure(rows, parents, robot_links, fps, **kwargs)  # type: ignore[arg-type]
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path = output_file(out_path)
     fig.savefig(out_path, dpi=dpi)
     return out_path

@@ -139,6 +139,29 @@ class WindowPrediction:
     samples: np.ndarray
     robot: np.ndarray | None
 
+    @classmethod
+    def from_item(
+        cls, item: dict[str, Any], label: str | None, t_obs: int, samples: torch.Tensor
+    ) -> WindowPrediction:
+        """The prediction of a dataset window item (see :func:`predict_window`) as numpy.
+
+        Args:
+            item: the dataset item (``human`` (T, J, 3), optional ``robot`` (T, K, 3), ``index``).
+            label: the window's event group.
+            t_obs: T_o, the observed frames (the rest of ``human`` is the truth).
+            samples: (S, T_p, J, 3) predicted futures, any device.
+        """
+        human = item["human"]  # (T, J, 3)
+        robot = item.get("robot")  # (T, K, 3) or None
+        return cls(
+            index=int(item["index"]),
+            label=label,
+            human_obs=human[:t_obs].numpy(),
+            truth=human[t_obs:].numpy(),
+            samples=samples.detach().cpu().numpy(),
+            robot=None if robot is None else robot.numpy(),
+        )
+
     def ade(self) -> np.ndarray:
         """(S,) ADE of each sample: flattened-pose L2 per frame, mean over frames (metres)."""
         diff = (self.samples - self.truth).reshape(*self.samples.shape[:2], -1)  # (S, T_p, 3J)
@@ -168,14 +191,7 @@ def predict_window(
     robot = item.get("robot")  # (T, K, 3) or None
     obs_r = robot[:t_obs] if robot is not None and model.needs_robot else None
     samples = model.predict(human[:t_obs], obs_r, n=n, m=m, agg=agg, generator=generator)
-    return WindowPrediction(
-        index=int(item["index"]),
-        label=label,
-        human_obs=human[:t_obs].numpy(),
-        truth=human[t_obs:].numpy(),
-        samples=samples.detach().cpu().numpy(),
-        robot=None if robot is None else robot.numpy(),
-    )
+    return WindowPrediction.from_item(item, label, t_obs, samples)
 
 
 def predict_stages(
@@ -207,18 +223,10 @@ def predict_stages(
         J = human.shape[1]
         coarse = model.decode_future(y_init, J)[0]  # (N, T_p, J, 3)
         refined = model.decode_future(y, J)[0] if model.refiner is not None else None
-
-    def prediction(samples: torch.Tensor) -> WindowPrediction:
-        return WindowPrediction(
-            index=int(item["index"]),
-            label=label,
-            human_obs=human[:t_obs].numpy(),
-            truth=human[t_obs:].numpy(),
-            samples=samples.detach().cpu().numpy(),
-            robot=None if robot is None else robot.numpy(),
-        )
-
-    return prediction(coarse), None if refined is None else prediction(refined)
+    alone = WindowPrediction.from_item(item, label, t_obs, coarse)
+    if refined is None:
+        return alone, None
+    return alone, WindowPrediction.from_item(item, label, t_obs, refined)
 
 
 def picture_stem(split: str, pred: WindowPrediction) -> str:
