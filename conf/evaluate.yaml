@@ -16,6 +16,11 @@ seed: 0
 # torch intra-op threads for this run (null: torch's default, one per core). On a shared, loaded
 # machine 1 can beat 2 (scripts/bench_train.py measures it).
 threads: null
+# The model file to evaluate: a pipeline model file, <run>/checkpoints/prediflow.pt of train.py
+# (read with weights_only=True; it carries its config, data signature and window protocol).
+# Not accepted: Lightning's training checkpoint <run>/checkpoints/last.ckpt (resume training with
+# ckpt_path=... instead) and a predictor file (predictor.pt of pretrain.py: evaluate it with
+# `python pretrain.py mode=eval predictor=<name> predictor.ckpt=<file>`).
 ckpt: ???
 # conf/data/<name>.yaml of the model's own data, with its stored values (another folder: data=).
 # null: the dataset the model file was trained on.

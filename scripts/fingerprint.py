@@ -34,7 +34,11 @@ import numpy as np
 import torch
 
 #: metrics.json keys that differ between two identical computations.
-VOLATILE_KEYS = frozenset({"timing", "wall_s", "device", "cpu_hours", "started", "finished"})
+#: ``schema_version`` is the file format's version (prediflow.report.schema), metadata not a
+#: result: left out so a tree written before the key existed compares equal.
+VOLATILE_KEYS = frozenset(
+    {"timing", "wall_s", "device", "cpu_hours", "started", "finished", "schema_version"}
+)
 #: metrics.csv columns that are clocks, not results.
 VOLATILE_COLUMNS = frozenset({"time", "wall_s", "step_time", "epoch_time", "timestamp"})
 

@@ -8,7 +8,6 @@ what differs; a predictor trained on A is still refused for training on B.
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import pytest
 
 from prediflow.data.trial import Skeleton, Trial, save_trial_dir
 from prediflow.data.windows import window_starts
+from prediflow.report.schema import TOP_LEVEL_KEYS, read_metrics
 from tests.conftest import compose_cfg, tiny_overrides
 
 # The npz defaults (conf/data/npz.yaml): windows of 0.5 + 2 s at a 0.5 s stride.
@@ -124,7 +124,8 @@ def test_other_folder_of_the_same_layout_is_evaluated_on_every_window(
             "splits=[all]",
         )
     assert any("the data differ" in r.getMessage() for r in caplog.records)
-    on_disk = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    on_disk = read_metrics(tmp_path / "eval" / "metrics.json")
+    assert set(on_disk) <= set(TOP_LEVEL_KEYS)
     data = on_disk["data"]
     assert data["same_as_training"] is False and "differ" in data["note"]
     assert data["root"] == str((tmp_path / "B").resolve())

@@ -21,6 +21,7 @@ from prediflow.report.curves import (
     verdict_line,
 )
 from prediflow.report.runs import group_runs, load_runs
+from prediflow.report.schema import read_metrics
 from tests.conftest import compose_cfg, tiny_overrides
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -242,12 +243,12 @@ def sweep(tmp_path_factory: pytest.TempPathFactory, cache_dir: Path) -> Path:
 
 
 def test_runs_write_their_convergence(sweep: Path) -> None:
-    refiner = json.loads((sweep / "0" / "metrics.json").read_text())["convergence"]
+    refiner = read_metrics(sweep / "0" / "metrics.json")["convergence"]
     assert refiner["metric"] == "val/ade_median"
     assert refiner["n_points"] == 4 and refiner["last_step"] == 8
     assert refiner["window_steps"] == [6.0, 8] and isinstance(refiner["plateau"], bool)
     assert refiner["reason"] is None and refiner["rel_change"] is not None
-    predictor = json.loads((sweep / "1" / "metrics.json").read_text())["convergence"]
+    predictor = read_metrics(sweep / "1" / "metrics.json")["convergence"]
     assert predictor["metric"] == "val/loss"  # the predictor module logs no val ADE
     assert predictor["n_points"] == 4 and predictor["last_step"] == 8
 
@@ -260,7 +261,7 @@ def test_report_writes_learning_curves(
     # A metrics.json written before the convergence block existed still gets its line.
     old = tmp_path / "old"
     old.mkdir()
-    data = json.loads((sweep / "0" / "metrics.json").read_text())
+    data = read_metrics(sweep / "0" / "metrics.json")
     stored = data.pop("convergence")
     data["config"]["seed"] = 1
     (old / "metrics.json").write_text(json.dumps(data))

@@ -19,7 +19,6 @@ evaluation is deterministic: a standalone evaluation of the DDP model file equal
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import subprocess
@@ -45,6 +44,7 @@ from prediflow.lit.distributed import (
     single_process,
     wait_for_rank_zero,
 )
+from prediflow.report.schema import read_metrics
 from tests.conftest import compose_cfg, tiny_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -261,8 +261,8 @@ def test_two_process_cpu_ddp_writes_once_and_matches_single_process(tmp_path) ->
         cache,
     )
     assert steps_of(single_dir) == 8
-    ddp = json.loads((ddp_dir / "metrics.json").read_text())
-    single = json.loads((single_dir / "metrics.json").read_text())
+    ddp = read_metrics(ddp_dir / "metrics.json")
+    single = read_metrics(single_dir / "metrics.json")
     # One predictor and one evaluation protocol: its own baseline is identical.
     assert ddp["baselines"]["predictor"] == single["baselines"]["predictor"]
     for split in ("val", "test"):
@@ -301,5 +301,5 @@ def test_two_process_cpu_ddp_pretrain_trains_its_teacher_once(tmp_path) -> None:
     assert len(re.findall("no cached transfusion predictor", proc.stdout)) == 1
     rank1 = (run_dir / "train_ddp_process_1.log").read_text()  # Lightning's name for rank 1
     assert "reusing predictor" in rank1 and "no cached" not in rank1
-    metrics = json.loads((run_dir / "metrics.json").read_text())
+    metrics = read_metrics(run_dir / "metrics.json")
     assert metrics["config"]["refiner"] == "none" and metrics["test"]["ade_median"] > 0

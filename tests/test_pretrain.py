@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import json
-
 import pytest
 
 from prediflow.lit.checkpoints import load_model_file
+from prediflow.report.schema import TOP_LEVEL_KEYS, read_metrics
 from tests.conftest import compose_cfg, tiny_overrides
 
 
@@ -40,7 +39,8 @@ def test_pretrain_writes_metrics_schema(tmp_path, cache_dir) -> None:
         ],
     )
     run(cfg)
-    m = json.loads((tmp_path / "metrics.json").read_text())
+    m = read_metrics(tmp_path / "metrics.json")
+    assert set(m) <= set(TOP_LEVEL_KEYS)
     assert m["config"]["refiner"] == "none" and m["config"]["predictor"] == "transfusion"
     assert m["config"]["prediction"] == "v"
     assert {"predictor_s", "device"} <= set(m["timing"])

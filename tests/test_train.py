@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
-
 import pytest
 import torch
 
 from prediflow.lit.checkpoints import load_model_file
 from prediflow.pipeline import PrediFlow, StreamingPredictor
+from prediflow.report.schema import TOP_LEVEL_KEYS, read_metrics
 from tests.conftest import compose_cfg, tiny_overrides
 
 
@@ -34,7 +33,8 @@ def test_fast_dev_run_each_refiner(refiner: str, tmp_path, cache_dir) -> None:
 
 def test_train_evaluate_and_reload(tmp_path, cache_dir) -> None:
     metrics, objects = run_train(tmp_path, cache_dir, "refiner=flow")
-    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+    on_disk = read_metrics(tmp_path / "metrics.json")
+    assert set(on_disk) <= set(TOP_LEVEL_KEYS)  # every key the writer writes is documented
     for split in ("val", "test"):
         for key in (
             "ade_best",

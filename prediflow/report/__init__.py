@@ -3,7 +3,6 @@
 from prediflow.report.cells import Omitted, Table
 from prediflow.report.render import to_csv, to_latex, to_markdown
 from prediflow.report.runs import (
-    MetricsFileError,
     Run,
     RunGroup,
     Stat,
@@ -11,6 +10,7 @@ from prediflow.report.runs import (
     load_runs,
     run_name,
 )
+from prediflow.report.schema import MetricsFileError, read_metrics, write_metrics
 from prediflow.report.tables import build_tables
 
 __all__ = [
@@ -23,8 +23,10 @@ __all__ = [
     "build_tables",
     "group_runs",
     "load_runs",
+    "read_metrics",
     "run_name",
     "to_csv",
     "to_latex",
     "to_markdown",
+    "write_metrics",
 ]

@@ -26,7 +26,8 @@ from pathlib import Path
 from prediflow.report.curves import learning_curves, verdict_line
 from prediflow.report.pictures import pictures_markdown, run_pictures
 from prediflow.report.render import to_csv, to_latex, to_markdown
-from prediflow.report.runs import MetricsFileError, RunGroup, group_runs, load_runs
+from prediflow.report.runs import RunGroup, group_runs, load_runs
+from prediflow.report.schema import MetricsFileError
 from prediflow.report.study import write_study_report
 from prediflow.report.study_source import StudyError, find_study
 from prediflow.report.tables import build_tables

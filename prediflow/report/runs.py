@@ -1,10 +1,11 @@
 """Load finished run directories and aggregate seeds.
 
-Every finished training or evaluation job writes one ``metrics.json`` (schema in
-``docs/report.md``). :func:`load_runs` finds them recursively under a multirun directory,
-following symlinked run folders (e.g. a folder of links to the runs to compare; each real run
-counts once), and :func:`group_runs` merges the seeds of one configuration into a
-:class:`RunGroup` whose numbers are mean ± sample standard deviation (``ddof=1``) over seeds.
+Every finished training or evaluation job writes one ``metrics.json`` (its format, keys and
+version: :mod:`prediflow.report.schema`). :func:`load_runs` finds them recursively under a
+multirun directory, following symlinked run folders (e.g. a folder of links to the runs to
+compare; each real run counts once), and :func:`group_runs` merges the seeds of one
+configuration into a :class:`RunGroup` whose numbers are mean ± sample standard deviation
+(``ddof=1``) over seeds.
 
 Metric values are addressed by flat keys ``<section>/<name>``: ``test/ade_best``,
 ``val/fde_median``, ``baselines/predictor/ade_best``, ``timing/total_s``.
@@ -21,9 +22,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from prediflow.report.schema import METRICS_FILE, MetricsFileError, read_metrics
+
 log = logging.getLogger(__name__)
 
-METRICS_FILE = "metrics.json"
 REQUIRED_SECTIONS = ("test", "config")
 
 PREDICTOR_NAMES = {
@@ -54,10 +56,6 @@ REFINER_NAMES = {
 SEED_KEYS = ("seed",)
 # Provenance, not configuration: a re-evaluation of a checkpoint names the file it read.
 PROVENANCE_KEYS = ("ckpt",)
-
-
-class MetricsFileError(ValueError):
-    """A ``metrics.json`` that cannot be read or lacks a required section."""
 
 
 @dataclass(frozen=True)
@@ -200,15 +198,11 @@ def read_run(path: Path) -> Run:
         The :class:`Run` of its directory.
 
     Raises:
-        MetricsFileError: if the file is not valid JSON, not an object, or lacks ``test`` or
+        MetricsFileError: if the file is not valid JSON, not an object, of a newer format
+            version (:func:`prediflow.report.schema.read_metrics`), or lacks ``test`` or
             ``config``; the message names the file.
     """
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise MetricsFileError(f"cannot read {path}: {err}") from err
-    if not isinstance(data, dict):
-        raise MetricsFileError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    data = read_metrics(path)
     missing = [s for s in REQUIRED_SECTIONS if not isinstance(data.get(s), dict)]
     if missing:
         raise MetricsFileError(

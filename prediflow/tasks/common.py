@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from pathlib import Path
@@ -281,20 +280,7 @@ def report_results(metrics: dict[str, Any], out_dir: str | Path) -> str:
 
 
 def write_json(path: str | Path, obj: dict[str, Any]) -> Path:
-    """Write JSON atomically, with NaN/inf turned into null (strict JSON for other tools)."""
+    """Write a run's ``metrics.json`` (:func:`prediflow.report.schema.write_metrics`)."""
+    from prediflow.report.schema import write_metrics
 
-    def clean(x: Any) -> Any:
-        if isinstance(x, float) and not math.isfinite(x):
-            return None
-        if isinstance(x, dict):
-            return {k: clean(v) for k, v in x.items()}
-        if isinstance(x, list | tuple):
-            return [clean(v) for v in x]
-        return x
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(clean(obj), indent=1, sort_keys=True))
-    tmp.replace(path)
-    return path
+    return write_metrics(path, obj)

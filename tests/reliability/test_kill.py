@@ -5,7 +5,6 @@ Each test runs the real ``train.py`` in subprocesses (``-m slow``).
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -15,6 +14,8 @@ from pathlib import Path
 
 import pytest
 import torch
+
+from prediflow.report.schema import read_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 LAST = Path("checkpoints") / "last.ckpt"
@@ -74,8 +75,8 @@ def test_kill_9_mid_training_loses_at_most_one_epoch(tmp_path) -> None:
     if epoch < 5:  # killed before the last epoch ended: the fit resumes after `epoch`
         assert "resuming from" in out
     assert not list(cut.rglob("*.tmp")), "a killed write left a temp file"
-    ref = json.loads((reference / "metrics.json").read_text())
-    got = json.loads((cut / "metrics.json").read_text())
+    ref = read_metrics(reference / "metrics.json")
+    got = read_metrics(cut / "metrics.json")
     assert got["test"] == ref["test"] and got["val"] == ref["val"]
 
 
@@ -87,7 +88,7 @@ def test_two_cold_runs_at_once_both_finish_and_train_the_predictor_once(tmp_path
     outs = [finish(p) for p in procs]
     trained = sum(o.count("no cached swiftdiff predictor") for o in outs)
     assert trained == 1, "the predictor was trained more than once"
-    metrics = [json.loads((r / "metrics.json").read_text()) for r in runs]
+    metrics = [read_metrics(r / "metrics.json") for r in runs]
     assert metrics[0]["test"] == metrics[1]["test"]
 
 
@@ -103,12 +104,12 @@ def test_killed_sweep_resumes_without_redoing_finished_jobs(tmp_path) -> None:
     proc = start(args, cache)
     kill_when(proc, first_done)
     (job0,) = sweep.glob("0_*")
-    before = json.loads((job0 / "metrics.json").read_text())
+    before = read_metrics(job0 / "metrics.json")
     stamp = (job0 / LAST).stat().st_mtime_ns
     out = finish(start(args, cache))
     assert "holds this run's trained model" in out  # job 0 is evaluated, not trained again
     assert (job0 / LAST).stat().st_mtime_ns == stamp
-    assert json.loads((job0 / "metrics.json").read_text())["test"] == before["test"]
+    assert read_metrics(job0 / "metrics.json")["test"] == before["test"]
     (job1,) = sweep.glob("1_*")
     assert (job1 / "metrics.json").is_file()
 
@@ -142,6 +143,6 @@ def test_kill_9_mid_predictor_training_resumes_the_stage(tmp_path) -> None:
     out = finish(pretrain(cut, tmp_path / "cache_cut"))
     if epoch is not None and epoch < 5:
         assert "resuming predictor training from" in out
-    ref = json.loads((reference / "metrics.json").read_text())
-    got = json.loads((cut / "metrics.json").read_text())
+    ref = read_metrics(reference / "metrics.json")
+    got = read_metrics(cut / "metrics.json")
     assert got["test"] == ref["test"]

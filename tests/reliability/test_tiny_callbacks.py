@@ -7,7 +7,6 @@ refuses any progress-bar callback, so tiny drops the default callbacks' ``progre
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -18,6 +17,7 @@ import pytest
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import ProgressBar
 
+from prediflow.report.schema import read_metrics
 from prediflow.tasks.common import build_callbacks
 from tests.conftest import compose_cfg
 
@@ -68,4 +68,4 @@ def test_train_tiny_with_default_callbacks_runs(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr[-4000:]
     metrics = run_dir / "metrics.json"
     assert metrics.is_file(), proc.stderr[-4000:]
-    assert isinstance(json.loads(metrics.read_text()), dict)
+    assert "config" in read_metrics(metrics)
