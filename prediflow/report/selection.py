@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from prediflow.report.cells import METRICS, PER_JOINT, Cell, Getter, Row, has_bmw
 from prediflow.report.runs import RunGroup, Stat
 
+# Row order of the predictors (Table II, calibration).
 PREDICTOR_ORDER = ("dlow", "humanmac", "transfusion", "swiftdiff")
 # Row order of Table II: predictors, honest baselines, refiners, and PrediFlow last (as the paper).
 REFINER_ORDER = (

@@ -1,13 +1,14 @@
 """The results table printed at the end of every run: ``format_summary(metrics, files)``.
 
 ``metrics`` is the dict a run writes to ``metrics.json`` (``tasks/train.py``,
-``tasks/evaluate.py``, ``tasks/pretrain.py``; schema in ``docs/report.md``). One row goes to
-the model and one to each baseline present (predictor alone, its sample mean, the shrunk
-samples, the held pose, the kNN reference), with ADE and FDE best / median / worst and APD, the
-paper's whole-pose L2 norms in metres (not per-joint errors), and, when the run reports it, the
-per-joint MPJPE best / median / worst in metres next to ADE. Then come the inference time, the
-evaluation device, the wall time, the convergence verdict and the run's files. Everything is
-plain text, so it reads the same in a terminal, in a redirected log and in CI::
+``tasks/evaluate.py``, ``tasks/pretrain.py``; format in :mod:`prediflow.report.schema`). One
+row goes to the model and one to each baseline present (predictor alone, its sample mean, the
+shrunk samples, the held pose, the kNN reference), with ADE and FDE best / median / worst and
+APD, the paper's whole-pose L2 norms in metres (not per-joint errors), and, when the run
+reports it, the per-joint MPJPE best / median / worst in metres next to ADE. Then come the
+inference time, the evaluation device, the wall time, the convergence verdict and the run's
+files. Everything is plain text, so it reads the same in a terminal, in a redirected log and in
+CI::
 
     results on test (N=4, M=2): SwiftDiff + PrediFlow
     model                  ADE b / m / w (whole-pose L2, m)  MPJPE b / m / w (m)    ...
@@ -23,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from prediflow.report.runs import predictor_name, run_name
+from prediflow.report.schema import METRICS_FILE
 
 # Baselines of metrics.json["baselines"] in table order, with their row labels.
 BASELINES = (
@@ -223,7 +225,7 @@ def format_summary(
 
 # What a run folder may hold, in listing order (the first existing path of each entry).
 RUN_FILES = (
-    ("metrics", ("metrics.json",)),
+    ("metrics", (METRICS_FILE,)),
     ("model file", ("checkpoints/prediflow.pt", "checkpoints/predictor.pt")),
     ("resume state", ("checkpoints/last.ckpt",)),
     ("CSV log", ("csv/metrics.csv",)),

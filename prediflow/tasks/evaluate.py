@@ -2,7 +2,7 @@
 
 The model file (``<run>/checkpoints/prediflow.pt``) carries its resolved config, so the same
 windows and protocol are rebuilt; ``n``, ``m``, ``agg``, ``n_steps`` and ``max_eval_windows`` may
-be overridden. Writes ``<run dir>/metrics.json`` in the schema of the training runs, plus a
+be overridden. Writes ``<run dir>/metrics.json`` (:mod:`prediflow.report.schema`), plus a
 ``data`` block (:func:`data_record`): which data were evaluated, and whether they are the model's
 training data. The evaluation runs on ``device=`` (default ``auto``: CUDA if available, else the
 CPU; an explicit ``cuda`` on a machine without one is an error), and ``config.device`` records it.

@@ -456,7 +456,7 @@ def obtain_predictor(cfg: DictConfig, dm: Any) -> nn.Module:
 def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Train (``mode=train``) or load (``mode=eval``) a predictor and evaluate it.
 
-    Writes ``<run dir>/metrics.json`` (same schema as the refiner runs, ``config.refiner="none"``)
+    Writes ``<run dir>/metrics.json`` (:mod:`prediflow.report.schema`, ``config.refiner="none"``)
     and ``<run dir>/checkpoints/predictor.pt``. Under DDP only rank 0 writes and evaluates; the
     other ranks return ``({"rank": r}, objects)`` (:mod:`prediflow.lit.distributed`).
     """

@@ -1,13 +1,7 @@
 """``train``: fit a refiner on the frozen predictor, then evaluate it (DESIGN.md §5).
 
 ``run(cfg)`` composes data -> predictor -> refiner -> LightningModule -> Trainer explicitly and
-writes ``<run dir>/metrics.json``::
-
-    {"val": {...}, "test": {"ade_best": ..., ..., "apd": ...},
-     "baselines": {"predictor": {...}, "sample_mean": {...}, "shrink": {..., "shrink_factor"}},
-     "timing": {"predictor_s", "refiner_s", "total_s", "device"},
-     "config": {"refiner", "robot_cond", "agg", "predictor", "seed", "n", "m", "n_steps",
-                "device"}}
+writes ``<run dir>/metrics.json`` (its keys and format version: :mod:`prediflow.report.schema`).
 
 The final evaluation runs on ``eval.device`` (default ``auto``: the trainer's accelerator), not
 where Lightning leaves the model after ``fit`` (the CPU); ``config.device`` records it.
