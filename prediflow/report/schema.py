@@ -43,8 +43,10 @@ TOP_LEVEL_KEYS: dict[str, str] = {
         "predictor, seed, n, m, n_steps, param, grid_frac, data, device; pretrain.py adds "
         "ddim_steps, train_mode, prediction; evaluate.py adds ckpt (the model file read)"
     ),
+    # One block per evaluated split (eval.splits / evaluate.py splits=, default val and test).
     "val": "validation-split metrics, <metric> -> float or null",
     "test": "test-split metrics, <metric> -> float or null",
+    "all": "evaluate.py splits=[all]: every window of every trial, <metric> -> float or null",
     "baselines": (
         "test-split metrics of the predictor-only baselines: predictor, sample_mean, shrink "
         "(with shrink_factor), last_frame, knn (with k, stride) and knn_mean (with k), each "
