@@ -10,6 +10,12 @@ defaults:
   - data: null
   - paths: default
   - hydra: default
+  # Evaluation sweeps of sweeps/sweep/ (python evaluate.py -m sweep=aggregation ckpt=...).
+  - sweep: null
+
+hydra:
+  searchpath:
+    - file://sweeps
 
 task_name: evaluate
 seed: 0

@@ -11,11 +11,13 @@ defaults:
   - paths: default
   - hydra: default
   - size: paper
+  - recipe: paper
   - experiment: null
   - hparams_search: null
   - sweep: null
 
-# Table sweeps live in sweeps/sweep/ (python train.py -m sweep=refiners).
+# Every sweep lives in sweeps/ (sweeps/README.md): the table grids in sweeps/sweep/
+# (python train.py -m sweep=refiners), the Optuna studies in sweeps/hparams_search/.
 hydra:
   searchpath:
     - file://sweeps

@@ -8,26 +8,29 @@ PY=${PY:-.venv/bin/python}
 OUT=${OUT:-multirun/cpu}
 export WANDB_MODE=offline
 
-# Tables I and II (refiner rows): the six-job comparison. The first job distils SwiftDiff from
-# TransFusion (cached for the others), then each job trains and evaluates one refiner.
-$PY train.py -m experiment=cpu refiner=flow,det,gcn robot_cond=true,false \
-  hydra.sweep.dir=$OUT/refiners
+# The named sweeps of sweeps/sweep/ are called by name, never re-spelt here.
+# Tables I and II (refiner rows): the six-job comparison (sweeps/sweep/refiners.yaml). The first
+# job distils SwiftDiff from TransFusion (cached for the others), then each job trains and
+# evaluates one refiner.
+$PY train.py -m sweep=refiners experiment=cpu hydra.sweep.dir=$OUT/refiners
 # The predictor-only row with the same protocol.
 $PY train.py experiment=cpu refiner=none hydra.run.dir=$OUT/refiners/none
-# PrediFlow with the paper's uniform training times (size=cpu draws half of them at t = 0).
-$PY train.py experiment=cpu refiner=flow size.refiner.grid_frac=0.0 \
+# PrediFlow with the paper's uniform training times (recipe=cpu draws half of them at t = 0).
+$PY train.py experiment=cpu refiner=flow recipe.refiner.grid_frac=0.0 \
   hydra.run.dir=$OUT/refiners/flow_uniform_t
-# Table III: the trained PrediFlow model evaluated with agg=all (no retraining), and more Euler
-# steps (an option the paper does not have).
+# Table III: the trained PrediFlow model re-evaluated with agg=mean and agg=all (no retraining,
+# sweeps/sweep/aggregation.yaml), and with more Euler steps (an option the paper does not have).
 CKPT=$(ls $OUT/refiners/*refiner=flow,robot_cond=[Tt]rue/checkpoints/prediflow.pt | head -1)
 # Test split only; S = N M = 500 samples per window makes these the slowest evaluations.
-$PY evaluate.py "ckpt='$CKPT'" agg=all "splits=[test]" hydra.run.dir=$OUT/refiners/flow_agg_all
+$PY evaluate.py -m sweep=aggregation "ckpt='$CKPT'" "splits=[test]" \
+  hydra.sweep.dir=$OUT/refiners 'hydra.sweep.subdir=flow_agg_${agg}'
 $PY evaluate.py "ckpt='$CKPT'" n_steps=8 agg=all "splits=[test]" \
   hydra.run.dir=$OUT/refiners/flow_steps8_agg_all
 
 
-# Table II (predictor rows). TransFusion and SwiftDiff are the cached ones above (mode=eval);
-# HumanMAC and DLow are trained here.
+# Table II (predictor rows): the predictors of sweeps/sweep/predictors.yaml, split by what the
+# cache holds. TransFusion and SwiftDiff are the cached ones above (mode=eval); HumanMAC and DLow
+# are trained here; SwiftDiff on data below, with its timing run.
 $PY pretrain.py -m experiment=cpu mode=eval predictor=transfusion,swiftdiff \
   hydra.sweep.dir=$OUT/predictors
 $PY pretrain.py -m experiment=cpu predictor=humanmac,dlow hydra.sweep.dir=$OUT/predictors_trained
@@ -43,15 +46,15 @@ $PY pretrain.py experiment=cpu mode=eval predictor=swiftdiff_data \
 # The velocity (v) and clean-data (x0) parameterisations of the diffusion predictors (options;
 # eps is the default), a SwiftDiff distilled from each teacher, and each teacher at 100 DDIM steps.
 for P in v x0; do
-  $PY pretrain.py experiment=cpu predictor=transfusion size.transfusion.prediction=$P \
+  $PY pretrain.py experiment=cpu predictor=transfusion recipe.transfusion.prediction=$P \
     hydra.run.dir=$OUT/predictors_$P/transfusion
-  $PY pretrain.py experiment=cpu predictor=humanmac size.humanmac.prediction=$P \
+  $PY pretrain.py experiment=cpu predictor=humanmac recipe.humanmac.prediction=$P \
     hydra.run.dir=$OUT/predictors_$P/humanmac
-  $PY pretrain.py experiment=cpu predictor=swiftdiff size.transfusion.prediction=$P \
+  $PY pretrain.py experiment=cpu predictor=swiftdiff recipe.transfusion.prediction=$P \
     hydra.run.dir=$OUT/swiftdiff_training/${P}_teacher
-  $PY pretrain.py experiment=cpu mode=eval predictor=swiftdiff size.transfusion.prediction=$P \
+  $PY pretrain.py experiment=cpu mode=eval predictor=swiftdiff recipe.transfusion.prediction=$P \
     hydra.run.dir=$OUT/predictors_$P/swiftdiff
-  $PY pretrain.py experiment=cpu mode=eval predictor=transfusion size.transfusion.prediction=$P \
+  $PY pretrain.py experiment=cpu mode=eval predictor=transfusion recipe.transfusion.prediction=$P \
     eval_ddim_steps=100 data.max_eval_windows=40 hydra.run.dir=$OUT/predictors_$P/transfusion_ddim100
 done
 

@@ -235,7 +235,7 @@ def sweep(tmp_path_factory: pytest.TempPathFactory, cache_dir: Path) -> Path:
     quick = ["predictor=transfusion", "data.max_eval_windows=4", "eval.timing_runs=1"]
     overrides = [*tiny_overrides(root / "0", cache_dir), "trainer.max_epochs=4", *quick]
     train(compose_cfg("train", overrides))
-    overrides = [*tiny_overrides(root / "1", cache_dir), "size.transfusion.max_epochs=4", *quick]
+    overrides = [*tiny_overrides(root / "1", cache_dir), "recipe.transfusion.epochs=4", *quick]
     cfg = compose_cfg("pretrain", overrides)
     pretrain(cfg)
     return root

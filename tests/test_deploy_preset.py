@@ -38,7 +38,7 @@ def test_realtime_preset_records_its_n_and_m() -> None:
     assert (cfg.deploy.n, cfg.deploy.m) == (cfg.eval.n, cfg.eval.m)
     assert cfg.deploy.n * cfg.deploy.m < cpu.deploy.n * cpu.deploy.m
     # The same training recipe as experiment=cpu: only what is sampled differs.
-    for key in ("size", "optim", "trainer", "data", "plateau_stop", "predictor"):
+    for key in ("size", "recipe", "optim", "trainer", "data", "plateau_stop", "predictor"):
         assert cfg[key] == cpu[key], key
 
 

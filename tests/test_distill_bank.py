@@ -114,7 +114,7 @@ def test_pretrain_distils_with_a_bank(tmp_path, cache_dir, caplog) -> None:
         [
             *tiny_overrides(tmp_path, cache_dir),
             "predictor=swiftdiff",
-            "size.swiftdiff.two_stage=false",
+            "recipe.swiftdiff.two_stage=false",
             "predictor.train.target_bank=64",
         ],
     )

@@ -36,7 +36,7 @@ def test_pretrain_writes_metrics_schema(tmp_path, cache_dir) -> None:
         [
             *tiny_overrides(tmp_path, cache_dir),
             "predictor=transfusion",
-            "size.transfusion.prediction=v",
+            "recipe.transfusion.prediction=v",
         ],
     )
     run(cfg)
@@ -57,7 +57,8 @@ def test_diffusion_prediction_of_each_training_route() -> None:
                 [
                     f"predictor={name}",
                     "size=tiny",
-                    f"size.transfusion.prediction={prediction}",
+                    "recipe=tiny",
+                    f"recipe.transfusion.prediction={prediction}",
                 ],
             ).predictor
             # SwiftDiff distilled learns from its TransFusion teacher; DLow is no diffusion model.
@@ -73,18 +74,18 @@ def test_diffusion_prediction_of_each_training_route() -> None:
 def test_swiftdiff_data_is_the_student_trained_on_data_with_its_own_schedule() -> None:
     from omegaconf import OmegaConf
 
-    data = compose_cfg("pretrain", ["predictor=swiftdiff_data", "size=cpu"])
-    distil = compose_cfg("pretrain", ["predictor=swiftdiff", "size=cpu"])
+    data = compose_cfg("pretrain", ["predictor=swiftdiff_data", "recipe=cpu"])
+    distil = compose_cfg("pretrain", ["predictor=swiftdiff", "recipe=cpu"])
     assert data.predictor.name == "swiftdiff" and data.predictor.train.mode == "data"
     assert OmegaConf.to_container(data.predictor.net, resolve=True) == OmegaConf.to_container(
         distil.predictor.net, resolve=True
     )
-    assert data.predictor.train.max_epochs == data.size.swiftdiff.data_epochs
-    assert data.predictor.train.lr == data.size.swiftdiff.data_lr  # not the distillation lr
-    assert distil.predictor.train.lr == distil.size.swiftdiff.lr != data.predictor.train.lr
+    assert data.predictor.train.max_epochs == data.recipe.swiftdiff.data_epochs
+    assert data.predictor.train.lr == data.recipe.swiftdiff.data_lr  # not the distillation lr
+    assert distil.predictor.train.lr == distil.recipe.swiftdiff.lr != data.predictor.train.lr
     # the teacher-target bank is a distillation thing: the data student has none
     assert data.predictor.train.target_bank is None
-    assert distil.predictor.train.target_bank == distil.size.swiftdiff.target_bank > 0
+    assert distil.predictor.train.target_bank == distil.recipe.swiftdiff.target_bank > 0
 
 
 def test_cache_key_follows_the_training_recipe_not_the_seed(tmp_path) -> None:

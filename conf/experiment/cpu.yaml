@@ -4,6 +4,7 @@
 #   python train.py -m experiment=cpu refiner=flow,det,gcn robot_cond=true,false
 defaults:
   - override /size: cpu
+  - override /recipe: cpu
   - override /trainer: cpu
 
 data:

@@ -4,6 +4,7 @@
 # evaluation on every test window. Meant for a GPU node (trainer=gpu or ddp).
 defaults:
   - override /size: paper
+  - override /recipe: paper
 
 data:
   samples_per_epoch: 50000

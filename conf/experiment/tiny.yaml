@@ -3,6 +3,7 @@
 defaults:
   - override /data: hrc_sim_tiny
   - override /size: tiny
+  - override /recipe: tiny
   - override /trainer: cpu
   - override /logger: csv
   - override /callbacks: none

@@ -8,4 +8,5 @@ job:
   chdir: false
   config:
     override_dirname:
-      exclude_keys: [hydra.sweep.dir, hydra.run.dir, paths.cache_dir, logger, trainer.accelerator]
+      # sweep: a named sweep's jobs are named by the values it sweeps, not by the sweep's name.
+      exclude_keys: [hydra.sweep.dir, hydra.run.dir, paths.cache_dir, logger, trainer.accelerator, sweep]

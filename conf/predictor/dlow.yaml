@@ -25,17 +25,17 @@ train:
   lr: 1.0e-3
   warmup_frac: 0.0
   ema_decay: null
-  max_epochs: ${size.dlow.vae_epochs}
+  max_epochs: ${recipe.dlow.vae_epochs}
   # Stages run in this order, each overriding the keys above (anchor: VAE Adam 1e-3 at the
-  # run's batch size; DLow mapping Adam 1e-4 at batch 32, so size=cpu's one epoch of 8192
-  # windows is 256 steps). Epoch lengths come from size (paper: the anchor's 5000 / 1000).
+  # run's batch size; DLow mapping Adam 1e-4 at batch 32, so recipe=cpu's one epoch of 8192
+  # windows is 256 steps). Epoch lengths come from the recipe (paper: the anchor's 5000 / 1000).
   stages:
     vae:
-      max_epochs: ${size.dlow.vae_epochs}
-      samples_per_epoch: ${size.dlow.vae_samples}
+      max_epochs: ${recipe.dlow.vae_epochs}
+      samples_per_epoch: ${recipe.dlow.vae_epoch_windows}
       lr: 1.0e-3
     dlow:
-      max_epochs: ${size.dlow.dlow_epochs}
-      samples_per_epoch: ${size.dlow.dlow_samples}
+      max_epochs: ${recipe.dlow.mapping_epochs}
+      samples_per_epoch: ${recipe.dlow.mapping_epoch_windows}
       lr: 1.0e-4
       batch_size: 32

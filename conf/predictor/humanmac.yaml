@@ -10,20 +10,20 @@ net:
   depth: ${size.humanmac.depth}
   n_heads: 8
   ff_dim: ${size.humanmac.ff_dim}
-  dropout: ${oc.select:size.humanmac.dropout,0.2}
+  dropout: 0.2
   noise_steps: 1000
-  ddim_steps: ${size.humanmac.ddim_steps}
+  ddim_steps: ${recipe.humanmac.ddim_steps}
   # Condition dropout in training (the anchors' classifier-free training; our sampler uses no
   # guidance, so 0 spends every step on the conditional model).
-  p_uncond: ${oc.select:size.humanmac.p_uncond,0.2}
+  p_uncond: 0.2
   # eps (the anchors) or v (velocity, Salimans & Ho 2022); see prediflow/models/predictors/diffusion.py
-  prediction: ${size.humanmac.prediction}
+  prediction: ${recipe.humanmac.prediction}
   # Share of training timesteps on the sampler's DDIM grid (0: uniform, the anchors).
-  grid_frac: ${oc.select:size.humanmac.grid_frac,0.0}
+  grid_frac: 0.0
 train:
   mode: data
-  max_epochs: ${size.humanmac.max_epochs}
-  lr: ${size.humanmac.lr}
+  max_epochs: ${recipe.humanmac.epochs}
+  lr: ${recipe.humanmac.lr}
   warmup_frac: 0.01
   ema_decay: 0.995
   # Validation sample metrics (val/ade_best, val/ade_median, val/ade_mean of the saved EMA

@@ -25,22 +25,22 @@ train:
   mode: distill
   # Two stages (multi-step teacher -> one-step teacher -> student) as SwiftDiff, or one
   # (the student matches the multi-step teacher's DDIM sample from the same noise).
-  two_stage: ${size.swiftdiff.two_stage}
-  max_epochs: ${size.swiftdiff.max_epochs}
-  lr: ${size.swiftdiff.lr}
+  two_stage: ${recipe.swiftdiff.two_stage}
+  max_epochs: ${recipe.swiftdiff.distill_epochs}
+  lr: ${recipe.swiftdiff.lr}
   warmup_frac: 0.01
   ema_decay: 0.995
   # Teacher-target bank (windows): run the teacher once on this many augmented training windows
   # and train the student on those (condition, noise, target) triples, instead of running the
   # teacher's sampler inside every student step (Luhman & Luhman 2021). null: off.
-  target_bank: ${oc.select:size.swiftdiff.target_bank,null}
+  target_bank: ${recipe.swiftdiff.target_bank}
   # Validation sample metrics (val/ade_best, val/ade_median, val/ade_mean of the saved EMA
   # weights with this many samples per window; 0: only val/loss) and the plateau stop
   # (prediflow/lit/plateau.py; null: train all max_epochs). Both from the run's config.
   val_n: ${oc.select:eval.predictor_val_n,0}
   plateau: ${oc.select:predictor_plateau_stop,null}
   one_step:
-    max_epochs: ${size.swiftdiff.one_step_epochs}
+    max_epochs: ${recipe.swiftdiff.one_step_epochs}
     lr: 1.0e-4
     warmup_frac: 0.01
     ema_decay: 0.995

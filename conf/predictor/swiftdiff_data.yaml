@@ -8,6 +8,6 @@ defaults:
 
 train:
   mode: data
-  max_epochs: ${size.swiftdiff.data_epochs}
-  lr: ${oc.select:size.swiftdiff.data_lr,${size.swiftdiff.lr}}
+  max_epochs: ${recipe.swiftdiff.data_epochs}
+  lr: ${recipe.swiftdiff.data_lr}
   target_bank: null

@@ -10,20 +10,20 @@ net:
   depth: ${size.transfusion.depth}
   n_heads: 8
   ff_dim: ${size.transfusion.ff_dim}
-  dropout: ${oc.select:size.transfusion.dropout,0.2}
+  dropout: ${recipe.transfusion.dropout}
   noise_steps: 1000
-  ddim_steps: ${size.transfusion.ddim_steps}
+  ddim_steps: ${recipe.transfusion.ddim_steps}
   # Condition dropout in training (the anchors' classifier-free training; our sampler uses no
   # guidance, so 0 spends every step on the conditional model).
-  p_uncond: ${oc.select:size.transfusion.p_uncond,0.2}
+  p_uncond: ${recipe.transfusion.p_uncond}
   # eps (the anchors) or v (velocity, Salimans & Ho 2022); see prediflow/models/predictors/diffusion.py
-  prediction: ${size.transfusion.prediction}
+  prediction: ${recipe.transfusion.prediction}
   # Share of training timesteps on the sampler's DDIM grid (0: uniform, the anchors).
-  grid_frac: ${oc.select:size.transfusion.grid_frac,0.0}
+  grid_frac: ${recipe.transfusion.grid_frac}
 train:
   mode: data
-  max_epochs: ${size.transfusion.max_epochs}
-  lr: ${size.transfusion.lr}
+  max_epochs: ${recipe.transfusion.epochs}
+  lr: ${recipe.transfusion.lr}
   warmup_frac: 0.01
   ema_decay: 0.995
   # Validation sample metrics (val/ade_best, val/ade_median, val/ade_mean of the saved EMA

@@ -6,4 +6,4 @@ net:
   depth: ${size.refiner.depth}
   n_heads: ${size.refiner.n_heads}
   ff_dim: ${size.refiner.ff_dim}
-  dropout: ${size.refiner.dropout}
+  dropout: ${recipe.refiner.dropout}

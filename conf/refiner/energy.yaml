@@ -10,6 +10,6 @@ net:
   depth: ${size.refiner.depth}
   n_heads: ${size.refiner.n_heads}
   ff_dim: ${size.refiner.ff_dim}
-  dropout: ${size.refiner.dropout}
+  dropout: ${recipe.refiner.dropout}
   # Draws per training window in the loss (>= 2); each costs one forward/backward pass.
   n_draws: 4

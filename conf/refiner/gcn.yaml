@@ -5,4 +5,4 @@ net:
   _target_: prediflow.models.refiners.gcn.GCNRefiner
   hidden: ${size.gcn.hidden}
   num_stage: ${size.gcn.num_stage}
-  dropout: ${size.gcn.dropout}
+  dropout: ${recipe.gcn.dropout}

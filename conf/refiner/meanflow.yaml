@@ -9,7 +9,7 @@ net:
   depth: ${size.refiner.depth}
   n_heads: ${size.refiner.n_heads}
   ff_dim: ${size.refiner.ff_dim}
-  dropout: ${size.refiner.dropout}
+  dropout: ${recipe.refiner.dropout}
   # Sampling intervals from t=0 (noise) to 1 (data); 1 = one network evaluation.
   n_steps: 1
   t_scale: 1000.0

@@ -109,7 +109,7 @@ def build_pipeline(
     from prediflow.tasks.build import build_predictor_net, build_refiner_net
 
     cfg = compose_run_config(
-        [f"size={size}", f"refiner={refiner}", f"predictor={predictor}", f"data={data}"]
+        [f"size={size}", f"recipe={size}", f"refiner={refiner}", f"predictor={predictor}", f"data={data}"]
         + [f"robot_cond={str(robot_cond).lower()}"]
     )
     dims = data_dims(cfg.data)

@@ -119,7 +119,7 @@ def test_kill_9_mid_predictor_training_resumes_the_stage(tmp_path) -> None:
     args = [
         "predictor=transfusion",
         "experiment=tiny",
-        "size.transfusion.max_epochs=6",
+        "recipe.transfusion.epochs=6",
         "data.samples_per_epoch=320",
     ]
 
