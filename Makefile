@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-fast lint format
+.PHONY: run test test-all lint format
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -27,12 +27,14 @@ run: $(STAMP)
 	$(BIN)/python -m prediflow.viz $(RUN_DIR)
 	$(BIN)/python -m prediflow.report $(RUN_DIR)
 
-# Every test that needs no GPU, the slow end-to-end ones included (a few minutes on 2 cores).
+# The fast suite (what CI runs, .ci/run): every test not marked slow or gpu. It fails when it
+# takes longer than PREDIFLOW_FAST_SUITE_BUDGET_S seconds (default 600; tests/conftest.py).
 test: $(STAMP)
-	WANDB_MODE=offline $(BIN)/python -m pytest -m "not gpu" -q
-
-test-fast: $(STAMP)
 	WANDB_MODE=offline $(BIN)/python -m pytest -m "not slow and not gpu" -q
+
+# Every test that needs no GPU: the fast suite plus the slow end-to-end and training-length ones.
+test-all: $(STAMP)
+	WANDB_MODE=offline $(BIN)/python -m pytest -m "not gpu" -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check prediflow hydra_plugins tests && $(BIN)/ruff format --check prediflow hydra_plugins tests

@@ -33,3 +33,80 @@ def compose_cfg(config_name: str, overrides: list[str]) -> DictConfig:
 def cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One data/predictor cache for the whole session (the tiny study is generated once)."""
     return tmp_path_factory.mktemp("cache")
+
+
+# ------------------------------------------------------------------------ fast-suite budget
+#: The selection of ``make test`` (the fast suite); the budget applies to it only.
+FAST_SELECTION = "not slow and not gpu"
+#: Seconds the fast suite may take (env var, default 600).
+BUDGET_ENV = "PREDIFLOW_FAST_SUITE_BUDGET_S"
+DEFAULT_BUDGET_S = 600.0
+
+
+def is_fast_selection(markexpr: str | None) -> bool:
+    """Whether ``-m markexpr`` selects the fast suite (either order, any spacing)."""
+    terms = [t.strip() for t in (markexpr or "").split(" and ")]
+    return sorted(" ".join(t.split()) for t in terms) == ["not gpu", "not slow"]
+
+
+def fast_suite_budget_s(environ: dict[str, str]) -> float:
+    """The budget in seconds from ``PREDIFLOW_FAST_SUITE_BUDGET_S`` (default 600).
+
+    Raises:
+        ValueError: the variable is set but is not a non-negative number.
+    """
+    raw = environ.get(BUDGET_ENV)
+    if raw is None or raw.strip() == "":
+        return DEFAULT_BUDGET_S
+    try:
+        value = float(raw)
+    except ValueError:
+        raise ValueError(f"{BUDGET_ENV}={raw!r} is not a number of seconds") from None
+    if not value >= 0:
+        raise ValueError(f"{BUDGET_ENV}={raw!r} must be >= 0 seconds")
+    return value
+
+
+def budget_overrun(elapsed_s: float, budget_s: float) -> str | None:
+    """The failure message when the fast suite took longer than its budget, else ``None``."""
+    if elapsed_s <= budget_s:
+        return None
+    return (
+        f"fast suite took {elapsed_s:.1f} s, over its budget of {budget_s:.0f} s "
+        f"({BUDGET_ENV}). Mark the slowest tests `slow` (pytest --durations=40 shows them) "
+        "or make them faster."
+    )
+
+
+_SESSION_START = pytest.StashKey[float]()
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    import time
+
+    session.config.stash[_SESSION_START] = time.perf_counter()
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Fail the fast suite (``-m "not slow and not gpu"``) when it ran past its budget."""
+    import os
+    import time
+
+    if not is_fast_selection(session.config.getoption("markexpr", None)):
+        return
+    start = session.config.stash.get(_SESSION_START, None)
+    if start is None:
+        return
+    message = budget_overrun(time.perf_counter() - start, fast_suite_budget_s(dict(os.environ)))
+    if message is None:
+        return
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None:
+        reporter.write_sep("=", "fast-suite budget exceeded", red=True)
+        reporter.write_line(message)
+    else:  # pragma: no cover - pytest always has a terminal reporter unless -p no:terminal
+        import sys
+
+        sys.stderr.write(message + "\n")
+    if session.exitstatus == pytest.ExitCode.OK:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

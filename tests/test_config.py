@@ -15,10 +15,30 @@ COMBOS = [(r, c) for r in ("flow", "det", "gcn") for c in (True, False)]
     "experiment", sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
 )
 @pytest.mark.parametrize("task", ["train", "pretrain"])
-def test_every_experiment_composes(task: str, experiment: str, tmp_path) -> None:
+def test_every_experiment_composes_and_instantiates(task: str, experiment: str, tmp_path) -> None:
+    """Each experiment composes, and what it composes builds: its data module, its predictor
+    (and SwiftDiff's teacher) and, for train, its refiner, at size=tiny (sizes are their own
+    group, so the experiment's recipe and data are kept)."""
+    from prediflow.bench.latency import data_dims
+    from prediflow.tasks.build import build_predictor_net
+
     cfg = compose_cfg(task, [f"experiment={experiment}", f"paths.output_dir={tmp_path}"])
     assert cfg.data.n_dct == 20
     assert cfg.predictor.net._target_.startswith("prediflow.models.predictors.")
+    tiny = compose_cfg(
+        task, [f"experiment={experiment}", "size=tiny", f"paths.output_dir={tmp_path}"]
+    )
+    dm = instantiate(tiny.data)  # built, not set up: no data is generated or read
+    assert dm.samples_per_epoch == cfg.data.samples_per_epoch
+    dims = data_dims(tiny.data)
+    net = build_predictor_net(tiny.predictor, dims)
+    assert net.dim == 3 * dims["n_joints"]
+    if "teacher" in tiny.predictor:
+        assert build_predictor_net(tiny.predictor.teacher, dims).dim == net.dim
+    if task == "train":
+        check_run_config(tiny)
+        refiner = build_refiner_net(tiny.refiner, dims, bool(tiny.robot_cond))
+        assert (refiner.robot_dim is not None) == bool(tiny.robot_cond)
 
 
 @pytest.mark.parametrize("predictor", ["swiftdiff", "transfusion", "humanmac", "dlow"])

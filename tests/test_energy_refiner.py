@@ -88,6 +88,8 @@ def _train(ref: torch.nn.Module, steps: int) -> tuple[Tensor, Tensor]:
     return res[:, 0] * ref.alpha, scale > 0  # (64, 32, L, D) scaled residuals
 
 
+# slow: trains for hundreds of steps (make test-all); the fast suite keeps the short checks.
+@pytest.mark.slow
 def test_one_step_energy_refiner_keeps_the_spread_the_flow_step_loses() -> None:
     # Scaled target: +-2 on the active coordinates (std 2), 0 elsewhere.
     torch.manual_seed(0)

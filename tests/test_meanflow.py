@@ -152,6 +152,8 @@ def _train_toy(meanflow: bool, steps: int = 400) -> Tensor:
         return mean_flow_sample(net, torch.randn(4000, 1, generator=g), 1)  # one step
 
 
+# slow: trains for hundreds of steps (make test-all); the fast suite keeps the short checks.
+@pytest.mark.slow
 def test_tiny_meanflow_net_keeps_the_spread_in_one_step() -> None:
     one = _train_toy(meanflow=True)
     flow = _train_toy(meanflow=False)
@@ -271,6 +273,8 @@ def _train_refiner(ref: nn.Module, steps: int) -> Tensor:
     return res[:, 0] * ref.alpha, scale > 0
 
 
+# slow: trains for hundreds of steps (make test-all); the fast suite keeps the short checks.
+@pytest.mark.slow
 def test_one_step_meanflow_refiner_keeps_the_residual_spread() -> None:
     # Scaled target: +-2 on the active coordinates (std 2), 0 elsewhere. At init the M residuals
     # are the unit source noise everywhere; one-step flow matching collapses toward the mean 0.

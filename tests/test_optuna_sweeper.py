@@ -30,6 +30,7 @@ from hydra_plugins.prediflow_optuna_sweeper._study import (
     open_study,
     run_study,
 )
+from tests.conftest import compose_cfg
 
 optuna.logging.set_verbosity(optuna.logging.ERROR)
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -221,6 +222,25 @@ def test_project_studies_compose_with_this_sweeper() -> None:
         "optim.alpha_scale": FloatDistribution(0.1, 10.0, log=True),
         "size.refiner.depth": CategoricalDistribution([1, 3, 5, 7]),
     }
+    # What each study composes also builds: its sampler, and the network of one trial (the
+    # smallest choice of each size; the tiny experiment's data).
+    from hydra.utils import instantiate
+
+    from prediflow.bench.latency import data_dims
+    from prediflow.tasks.build import build_predictor_net, build_refiner_net
+
+    assert type(instantiate(alpha.hydra.sweeper.sampler)).__name__ == "TPESampler"
+
+    def refiner_params(depth: int) -> int:
+        trial = compose_cfg("train", ["experiment=tiny", f"size.refiner.depth={depth}"])
+        net = build_refiner_net(trial.refiner, data_dims(trial.data), True)
+        return sum(p.numel() for p in net.parameters())
+
+    assert refiner_params(1) < refiner_params(3)  # the swept depth reaches the network
+    trial = compose_cfg(
+        "pretrain", ["experiment=tiny", "size.swiftdiff.depth=1", "size.swiftdiff.latent=64"]
+    )
+    assert build_predictor_net(trial.predictor, data_dims(trial.data)).dim > 0
 
 
 def _settings(storage: str, **kw) -> dict:

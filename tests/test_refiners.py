@@ -209,6 +209,8 @@ def test_regression_refiners_learn_toy_residual(kind):
     assert sum(losses[-10:]) / 10 < 0.4 * losses[0]
 
 
+# slow: trains for hundreds of steps (make test-all); the fast suite keeps the short checks.
+@pytest.mark.slow
 def test_one_step_flow_recovers_conditional_mean():
     # dY | c = 0.05 c W is deterministic, so one Euler step from t=0 returns E[alpha dY | c]
     # (the flow_matching optimum; see FlowRefiner's docstring) and the mean residual is dY.

@@ -97,7 +97,8 @@ def build_pipeline(
     """An untrained pipeline built from the configs, in eval mode, float32, on the CPU.
 
     Args:
-        size, refiner, predictor, data: config names (``conf/<group>/<name>.yaml``).
+        size, refiner, predictor, data: config names (``conf/<group>/<name>.yaml``); the
+            recipe of the same name as ``size`` goes with it (``conf/recipe/<size>.yaml``).
         robot_cond: condition the refiner on the robot.
         perturb: std of the seeded noise added to every weight (0: the initialisation).
         seed: seed of the initialisation and the perturbation.
@@ -109,7 +110,13 @@ def build_pipeline(
     from prediflow.tasks.build import build_predictor_net, build_refiner_net
 
     cfg = compose_run_config(
-        [f"size={size}", f"recipe={size}", f"refiner={refiner}", f"predictor={predictor}", f"data={data}"]
+        [
+            f"size={size}",
+            f"recipe={size}",
+            f"refiner={refiner}",
+            f"predictor={predictor}",
+            f"data={data}",
+        ]
         + [f"robot_cond={str(robot_cond).lower()}"]
     )
     dims = data_dims(cfg.data)
