@@ -1,4 +1,4 @@
-# Train a refiner on top of a frozen predictor, then evaluate it (DESIGN.md §5).
+# Train a refiner on top of a frozen predictor, then evaluate it (docs/design.md §2).
 #   python train.py                                   # flow refiner, robot_cond=true, hrc_sim
 #   python train.py -m refiner=flow,det,gcn robot_cond=true,false
 defaults:

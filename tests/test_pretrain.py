@@ -148,7 +148,7 @@ def test_a_stage_trains_on_its_own_batch_size_and_restores_the_runs(tmp_path) ->
 
 
 def test_dlow_stages_follow_the_anchor_at_paper_size() -> None:
-    """ANCHORS.md §4.1: VAE epochs of 5000 windows; mapping epochs of 1000, batch 32, Adam 1e-4."""
+    """docs/design.md §10: VAE epochs of 5000 windows; mapping: 1000, batch 32, Adam 1e-4."""
     stages = compose_cfg("pretrain", ["predictor=dlow", "experiment=paper"]).predictor.train.stages
     assert stages.vae.samples_per_epoch == 5000 and stages.vae.lr == 1.0e-3
     assert (stages.dlow.samples_per_epoch, stages.dlow.batch_size) == (1000, 32)

@@ -1,10 +1,10 @@
-# A few short simulated trials, for tests and smoke runs (~1.5 s to generate).
+# A few short simulated trials, for tests and smoke runs (seconds to generate).
 defaults:
   - hrc_sim
   - _self_
 name: hrc_sim_tiny
 source:
-  # Large enough for the interaction probe's overall margin (tests/test_sim.py), still ~1.5 s.
+  # Large enough for the interaction probe's overall margin (tests/test_sim.py).
   n_trials: 10
   trial_seconds: 60.0
   split: [8, 1, 1]

@@ -13,23 +13,20 @@ data:
   eval_batch_size: 64
   max_eval_windows: 160
   # No augmentation: hrc_sim's scene is fixed in the robot-base frame, and rotated or mirrored
-  # windows show layouts the test never does. Without them the x0-TransFusion learnt the mean
-  # motion faster (docs/results.md, "Converged CPU recipes").
+  # windows show layouts the test never does (measured: docs/results.md, "Moved from config comments").
   augment: {p_rotate: 0.0, p_mirror_x: 0.0, p_mirror_y: 0.0}
 
 trainer:
-  # The refiner's upper bound: plateau_stop ends it when its val curve is flat. At 48 epochs it
-  # was still improving (+1.4 % over the last quarter); with 120 it stopped at epoch 104
-  # (docs/results.md, "The main job at stop 13").
+  # The refiner's upper bound: plateau_stop ends it when its val curve is flat (why 120:
+  # docs/results.md, "Moved from config comments").
   max_epochs: 120
   log_every_n_steps: 8
 
 # Every stage stops when its val metric improved < 1 % over the last quarter of its training
 # (never before a quarter of its planned steps) and keeps its best weights
 # (prediflow/lit/plateau.py): the refiner on its median ADE, predictor stages on the ADE of
-# their sample mean (the learnt mean motion #14 is about). Not the energy score: on hrc_sim it
-# was lowest after 3 teacher epochs, when the samples were widest, and rose while the mean and
-# best-of-N improved (docs/results.md).
+# their sample mean (the learnt mean motion #14 is about), not the energy score (why:
+# docs/results.md, "Moved from config comments").
 plateau_stop: {monitor: val/ade_median, window_frac: 0.25, tol: 0.01, min_frac: 0.25}
 predictor_plateau_stop: {monitor: val/ade_mean, window_frac: 0.25, tol: 0.01, min_frac: 0.25}
 

@@ -9,9 +9,8 @@ defaults:
   - cpu
   - _self_
 
-# 10 x 1: the N x M measured inside the budget on the development machine of stop 13 (2 cores
-# with AMX: p50 7.8 ms, 60 Hz stream p50 11.6 ms; 50 x 10 took 119 ms). docs/performance.md has
-# the figures, and the machine of stop 14 (no AMX) on which it did not fit.
+# 10 x 1: the N x M measured inside the budget on the development machine of stop 13; the
+# figures are in docs/performance.md and docs/results.md, "Moved from config comments".
 eval:
   n: 10
   m: 1

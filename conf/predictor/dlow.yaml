@@ -1,10 +1,10 @@
 # DLow (Yuan & Kitani 2020): GRU CVAE, then the DLow mapping producing N diverse latent codes
-# (ANCHORS.md §4). Built in stage "dlow" (what is served); training runs the stages in order.
+# (docs/design.md §10). Built in stage "dlow" (what is served); training runs the stages in order.
 name: dlow
 ckpt: auto
 net:
-  # Motion relative to the last observed pose, in metres as in the anchor (ANCHORS.md §0.1,
-  # §4.1): beta, lambda_v, d_scale and the recon/KL balance below are DLow's H36M values for
+  # Motion relative to the last observed pose, in metres as in the anchor (docs/design.md §3,
+  # §10): beta, lambda_v, d_scale and the recon/KL balance below are DLow's H36M values for
   # squared errors in m^2. A 10 cm unit (the diffusion models' 0.1) multiplies every squared
   # error by 100: KL then weighs 100x less against reconstruction, the prior samples decode
   # poorly and exp(-d^2 / d_scale) saturates (docs/results.md has the measured difference).

@@ -1,7 +1,6 @@
 # SwiftDiff's MLP student trained directly on data (x0 regression from noise, no teacher), the
 # comparison row for distillation. It learns the conditional mean, so it needs more epochs than a
-# student that copies a teacher: on hrc_sim at experiment=cpu, 8 epochs gave a test median ADE of
-# 0.184 m and 48 epochs 0.172 m (its val loss kept falling until ~50 epochs).
+# student that copies a teacher (recipe.swiftdiff.data_epochs; measured: docs/results.md, "Moved from config comments").
 defaults:
   - swiftdiff
   - _self_

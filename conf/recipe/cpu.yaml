@@ -7,7 +7,7 @@ refiner: {dropout: 0.0, grid_frac: 0.5}
 gcn: {dropout: 0.1}
 # TransFusion (the SwiftDiff teacher): x0-prediction, half the training times on the 20-step
 # DDIM grid, no condition dropout (our sampler uses no guidance), no dropout; up to 120 epochs,
-# stopped by predictor_plateau_stop.
+# stopped by predictor_plateau_stop. Each value's measurement is in docs/results.md.
 transfusion:
   epochs: 120
   lr: 1.0e-3

@@ -10,7 +10,7 @@
 #   *_epoch_windows  how many windows one epoch of that stage draws (null: the run's
 #                    data.samples_per_epoch).
 #
-# The paper's and the anchors' recipe (docs/design.md, "Anchor hyper-parameters").
+# The paper's and the anchors' recipe (docs/design.md §12).
 # refiner: the SE-Transformer refiners (flow, det, energy, meanflow); gcn: the GCN refiner.
 refiner: {dropout: 0.2, grid_frac: 0.0}
 gcn: {dropout: 0.5}

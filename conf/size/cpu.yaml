@@ -1,7 +1,6 @@
 # Group `size`: how big each network is, and nothing else (conf/README.md).
-# Sizes that train on a 2-core CPU in minutes (experiment=cpu): a width-128, depth-3 refiner
-# learns the residual on hrc_sim within minutes; wider nets learn too slowly per minute on 2 cores
-# (docs/results.md, "Moved from config comments").
+# Sizes that train on a 2-core CPU in minutes (experiment=cpu; why these widths:
+# docs/results.md, "Moved from config comments").
 refiner: {latent: 128, depth: 3, n_heads: 4, ff_dim: 256}
 gcn: {hidden: 128, num_stage: 2}
 transfusion: {latent: 128, depth: 3, ff_dim: 256}

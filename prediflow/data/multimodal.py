@@ -1,6 +1,6 @@
 """Multimodal ground truth: windows whose last observed poses are close share their futures.
 
-Protocol (ANCHORS.md §0.5, DLow [Yuan & Kitani, ECCV 2020] / TransFusion): over the whole
+Protocol (docs/design.md §6, DLow [Yuan & Kitani, ECCV 2020] / TransFusion): over the whole
 evaluation split take the last observed pose of every window, flattened to a 3J vector; the
 multimodal set of window i is every window j with ``||x_i - x_j||_2 < threshold`` (Euclidean
 over all 3J coordinates, **strict** ``<``), so it always contains i itself (distance 0). No window

@@ -34,7 +34,7 @@ def window_starts(n_frames: int, window: int, stride: int) -> np.ndarray:
     """Start frames of every full window of ``window`` frames at ``stride``.
 
     Unlike DLow's ``range(0, T - window, stride)`` the last valid start ``T - window`` is
-    included when it falls on the stride grid (DLow's off-by-one, ANCHORS.md §0.5).
+    included when it falls on the stride grid (DLow's off-by-one, docs/design.md §6).
 
     Returns:
         (W,) int64 starts; empty if the trial is shorter than one window.

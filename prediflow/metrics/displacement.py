@@ -1,6 +1,6 @@
 """Displacement metrics of stochastic motion prediction: ADE/FDE, MPJPE, MMADE/MMFDE, horizons.
 
-This module is the one definition of the evaluation protocol (ANCHORS.md §0.5, the DLow /
+This module is the one definition of the evaluation protocol (docs/design.md §6, the DLow /
 HumanMAC / TransFusion convention [Yuan & Kitani, DLow, ECCV 2020]). Every number is per window
 first, then the plain mean over windows.
 

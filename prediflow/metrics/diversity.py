@@ -1,7 +1,7 @@
 """Sample diversity: the average pairwise distance (APD) of the predicted futures.
 
 ``APD = 2 / (S (S - 1)) * sum_{i < j} || x_i - x_j ||_2`` where each ``x_s`` is a whole
-predicted future flattened to a ``T_p * 3J`` vector (ANCHORS.md §0.5; DLow [Yuan & Kitani,
+predicted future flattened to a ``T_p * 3J`` vector (docs/design.md §6; DLow [Yuan & Kitani,
 ECCV 2020]). It is computed per window and averaged over windows by the caller. With a single
 sample there is no pair and APD is defined as 0.
 """

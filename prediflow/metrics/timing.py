@@ -1,6 +1,6 @@
 """Wall-clock inference timing with warm-up and CUDA synchronisation.
 
-No reference timing script exists (ANCHORS.md §8.8), so the protocol is fixed here: ``n_warmup``
+No reference timing script exists (docs/design.md §11), so the protocol is fixed here: ``n_warmup``
 untimed calls, then ``n_runs`` calls each timed with ``time.perf_counter`` between two
 ``torch.cuda.synchronize()`` calls on CUDA (kernels are asynchronous, so without them the
 launch time would be measured), all under ``torch.inference_mode()``. The report names the

@@ -10,7 +10,7 @@ reflections of the horizontal axes::
 
 Human and robot of one sample always get the same transform, so every human-robot distance is
 preserved. :func:`augment` follows TransFusion's recipe (rotation with p=0.5, x-mirror with p=0.5,
-y-mirror with p=0.5, see ANCHORS.md §0.6) but draws the transform **per sample** by default
+y-mirror with p=0.5, see docs/design.md §7) but draws the transform **per sample** by default
 (TransFusion draws one per batch): a batch then covers more orientations, and the expected
 transform distribution is the same. Pass ``per_sample=False`` for the anchor's behaviour.
 

@@ -1,4 +1,4 @@
-"""``train``: fit a refiner on the frozen predictor, then evaluate it (DESIGN.md §5).
+"""``train``: fit a refiner on the frozen predictor, then evaluate it (docs/design.md §2).
 
 ``run(cfg)`` composes data -> predictor -> refiner -> LightningModule -> Trainer explicitly and
 writes ``<run dir>/metrics.json``::

@@ -2,7 +2,7 @@
 
 One scene shows the observed human (black), then, over the predicted frames, the ground truth
 (green) and a few samples (translucent colours), with the robot drawn as grey links or points.
-Coordinates are metres, z up (DESIGN.md §2). Axes limits are fixed from all data and the box
+Coordinates are metres, z up (docs/design.md §1). Axes limits are fixed from all data and the box
 aspect is equal, so motion is not distorted and every frame renders the same view.
 
 Rendering uses ``matplotlib.figure.Figure`` directly (no pyplot global state); frames are

@@ -1,6 +1,6 @@
 """The coarse-predictor interface, its frozen wrapper and the shared diffusion predictor.
 
-Every predictor works on the DCT of the full window of ``T = T_o + T_p`` frames (ANCHORS.md §0.2):
+Each predictor works on the DCT of the full window of ``T = T_o + T_p`` frames (docs/design.md §4):
 ``cond = to_dct(pad_last_frame(obs_flat, T), L)`` (B, L, D) and
 ``sample(cond, n) -> (B, N, L, D)``, the first L coefficients of N full-window predictions whose
 history is completed from the observation. ``predict`` is the convenience path from raw
@@ -226,7 +226,7 @@ class FrozenPredictor(nn.Module):
 
     ``train()`` on any outer module keeps the wrapped predictor in eval mode: SwiftDiff's MLP and
     the transformers have dropout, and sampling a frozen predictor in train mode would change its
-    outputs (ANCHORS.md §8.4). Sampling runs under ``torch.no_grad`` rather than
+    outputs (docs/design.md §11). Sampling runs under ``torch.no_grad`` rather than
     ``inference_mode`` so that the drafts can be fed to a refiner that is being trained
     (inference tensors cannot be saved for backward).
 

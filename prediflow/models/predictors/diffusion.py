@@ -2,7 +2,7 @@
 
 Schedule (Nichol & Dhariwal 2021, Eq. 17): ``f(t) = cos(((t / T) + s) / (1 + s) * pi / 2)^2``,
 ``alpha_hat(t) = f(t + 1) / f(0)`` realised through ``beta_t = min(1 - f(t+1) / f(t), 0.999)``
-and ``alpha_hat = cumprod(1 - beta)`` with ``s = 0.008`` and ``T = 1000`` (ANCHORS.md §0.4;
+and ``alpha_hat = cumprod(1 - beta)`` with ``s = 0.008`` and ``T = 1000`` (docs/design.md §5;
 ``alpha_hat[0] = 0.999959``, ``alpha_hat[981] = 7.87e-4``).
 
 Forward process: ``x_t = sqrt(ah_t) x_0 + sqrt(1 - ah_t) eps`` (Ho et al. 2020, Eq. 4), trained
@@ -68,7 +68,7 @@ def cosine_alpha_hat(noise_steps: int = 1000, s: float = 0.008, max_beta: float 
 
 
 def ddim_timesteps(noise_steps: int, ddim_steps: int) -> tuple[list[int], list[int]]:
-    """DDIM timestep and previous-timestep sequences of the anchor code (ANCHORS.md §0.4).
+    """DDIM timestep and previous-timestep sequences of the anchor code (docs/design.md §5).
 
     Args:
         noise_steps: T (1000).
@@ -201,7 +201,7 @@ class GaussianDiffusion(nn.Module):
     def one_step_x0(self, eps: Tensor, x_t: Tensor, t: Tensor | int) -> Tensor:
         """Clean-data estimate from predicted noise: ``(x_t - sqrt(1 - ah_t) eps) / sqrt(ah_t)``.
 
-        This is SwiftDiff's one-step formula at t* (ANCHORS.md §1.4); at t* = 981 it amplifies
+        This is SwiftDiff's one-step formula at t* (docs/design.md §8); at t* = 981 it amplifies
         the model output by 1 / 0.028 = 35.7.
         """
         ah = self._ah(t, x_t)
@@ -265,7 +265,7 @@ class GaussianDiffusion(nn.Module):
 
         The condition is dropped with probability ``p_uncond`` **per sample** (through
         ``cond_mask``); the anchors drop it for the whole batch at once (``mod_train = 0.8``,
-        ANCHORS.md §0.6). Per-sample dropout has the same expectation with lower variance.
+        docs/design.md §7). Per-sample dropout has the same expectation with lower variance.
 
         Args:
             model: the network (see the module docstring).

@@ -1,8 +1,8 @@
 """SwiftDiff's two-stage distillation and a direct data loss, as pure loss functions.
 
 SwiftDiff distils TransFusion (100-step DDIM) into a one-step TransFusion of the same
-architecture, then into the MLP student (ANCHORS.md §1.1). **The distillation target and loss
-are not public** (only inference code was released, ANCHORS.md §1.5); what follows is inferred
+architecture, then into the MLP student (docs/design.md §8). **The distillation target and loss
+are not public** (only inference code was released, docs/design.md §8); what follows is inferred
 from the inference code and the paper's description:
 
 * stage 1, ``one_step_teacher_loss``: the same start noise ``x_T`` goes through the multi-step

@@ -1,6 +1,6 @@
 """DLow (Yuan & Kitani 2020): a GRU motion VAE and a diversifying latent mapping, time domain.
 
-``MotionVAE`` (ANCHORS.md §4.1), for history ``x`` (B, T_o, D) and future ``y`` (B, T_p, D)::
+``MotionVAE`` (docs/design.md §10), for history ``x`` (B, T_o, D) and future ``y`` (B, T_p, D)::
 
     h_x = GRU_x(x)[-1], h_y = GRU_y(y)[-1]                        # (B, R) last hidden states
     mu, logvar = heads(MLP_tanh(cat[h_x, h_y]))                    # (B, nz)

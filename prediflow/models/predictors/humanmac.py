@@ -1,6 +1,6 @@
 """HumanMAC (Chen et al. 2023): a transformer ε-model on DCT coefficients with stylisation blocks.
 
-Differences from TransFusion (ANCHORS.md §3.2): no condition token, the condition enters every
+Differences from TransFusion (docs/design.md §9): no condition token, the condition enters every
 sub-layer through a "StylizationBlock", and the U-skips are additive. For ``x_t`` (B, L, D)::
 
     emb = TimestepEmbedding(t) + Linear(L*D -> H)(flatten(cond))         # (B, H)

@@ -1,6 +1,6 @@
 """SwiftDiff (Tian et al. 2024): a one-step MLP-Mixer student distilled from TransFusion.
 
-ε-model ``MotionMLP`` (ANCHORS.md §1.3), for noise ``x_T`` (B, L, D) and condition (B, L, D)::
+ε-model ``MotionMLP`` (docs/design.md §8), for noise ``x_T`` (B, L, D) and condition (B, L, D)::
 
     tokens = cat[Linear(L*D -> H)(flatten(cond)), Linear(D -> H)(x_T)]      # (B, L+1, H)
     depth x MixerBlock:
@@ -9,7 +9,7 @@
     eps = Linear(H -> D)(x[:, 1:])       # zero-init head
 
 There is no timestep and no positional embedding (the anchor ignores ``t``). Sampling
-(ANCHORS.md §1.4): ``x_T ~ N(0, I)``, ``x0 = (x_T - sqrt(1 - ah*) eps) / sqrt(ah*)`` at
+(docs/design.md §8): ``x_T ~ N(0, I)``, ``x0 = (x_T - sqrt(1 - ah*) eps) / sqrt(ah*)`` at
 t* = the last timestep of a ``ddim_steps`` DDIM schedule (981 for 50, 951 for 20), then mask
 completion with ``prev_t = 0``. Anchor sizes: AMASS depth 16, latent 896 (~27 M parameters);
 H36M 12 x 768; dropout 0.2.

@@ -2,7 +2,7 @@
 
 "Conditions as tokens": the observation enters as one extra token.
 
-ε-model (ANCHORS.md §2.2), for ``x_t`` (B, L, D), timestep ``t`` (B,) and condition (B, L, D)::
+ε-model (docs/design.md §9), for ``x_t`` (B, L, D), timestep ``t`` (B,) and condition (B, L, D)::
 
     c      = TimestepEmbedding(t) + Linear(L*D -> H)(flatten(cond))   # (B, H), one token
     tokens = cat[c, Linear(D -> H)(x_t)] + pos                         # (B, L+1, H), pos ~ randn
