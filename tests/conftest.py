@@ -43,10 +43,14 @@ BUDGET_ENV = "PREDIFLOW_FAST_SUITE_BUDGET_S"
 DEFAULT_BUDGET_S = 600.0
 
 
+def _and_terms(markexpr: str) -> list[str]:
+    """The ``and``-joined terms of a marker expression, whitespace-normalised and sorted."""
+    return sorted(" ".join(t.split()) for t in markexpr.split(" and "))
+
+
 def is_fast_selection(markexpr: str | None) -> bool:
     """Whether ``-m markexpr`` selects the fast suite (either order, any spacing)."""
-    terms = [t.strip() for t in (markexpr or "").split(" and ")]
-    return sorted(" ".join(t.split()) for t in terms) == ["not gpu", "not slow"]
+    return _and_terms(" ".join((markexpr or "").split())) == _and_terms(FAST_SELECTION)
 
 
 def fast_suite_budget_s(environ: dict[str, str]) -> float:
