@@ -1,4 +1,4 @@
-# Train a refiner on top of a frozen predictor, then evaluate it (DESIGN.md §5).
+# Train a refiner on top of a frozen predictor, then evaluate it (docs/design.md §2).
 #   python train.py                                   # flow refiner, robot_cond=true, hrc_sim
 #   python train.py -m refiner=flow,det,gcn robot_cond=true,false
 defaults:
@@ -12,11 +12,13 @@ defaults:
   - paths: default
   - hydra: default
   - size: paper
+  - recipe: paper
   - experiment: null
   - hparams_search: null
   - sweep: null
 
-# Table sweeps live in sweeps/sweep/ (python train.py -m sweep=refiners).
+# Every sweep lives in sweeps/ (sweeps/README.md): the table grids in sweeps/sweep/
+# (python train.py -m sweep=refiners), the Optuna studies in sweeps/hparams_search/.
 hydra:
   searchpath:
     - file://sweeps

@@ -1,10 +1,10 @@
 # DLow (Yuan & Kitani 2020): GRU CVAE, then the DLow mapping producing N diverse latent codes
-# (ANCHORS.md §4). Built in stage "dlow" (what is served); training runs the stages in order.
+# (docs/design.md §10). Built in stage "dlow" (what is served); training runs the stages in order.
 name: dlow
 ckpt: auto
 net:
-  # Motion relative to the last observed pose, in metres as in the anchor (ANCHORS.md §0.1,
-  # §4.1): beta, lambda_v, d_scale and the recon/KL balance below are DLow's H36M values for
+  # Motion relative to the last observed pose, in metres as in the anchor (docs/design.md §3,
+  # §10): beta, lambda_v, d_scale and the recon/KL balance below are DLow's H36M values for
   # squared errors in m^2. A 10 cm unit (the diffusion models' 0.1) multiplies every squared
   # error by 100: KL then weighs 100x less against reconstruction, the prior samples decode
   # poorly and exp(-d^2 / d_scale) saturates (docs/results.md has the measured difference).
@@ -25,17 +25,17 @@ train:
   lr: 1.0e-3
   warmup_frac: 0.0
   ema_decay: null
-  max_epochs: ${size.dlow.vae_epochs}
+  max_epochs: ${recipe.dlow.vae_epochs}
   # Stages run in this order, each overriding the keys above (anchor: VAE Adam 1e-3 at the
-  # run's batch size; DLow mapping Adam 1e-4 at batch 32, so size=cpu's one epoch of 8192
-  # windows is 256 steps). Epoch lengths come from size (paper: the anchor's 5000 / 1000).
+  # run's batch size; DLow mapping Adam 1e-4 at batch 32, so recipe=cpu's one epoch of 8192
+  # windows is 256 steps). Epoch lengths come from the recipe (paper: the anchor's 5000 / 1000).
   stages:
     vae:
-      max_epochs: ${size.dlow.vae_epochs}
-      samples_per_epoch: ${size.dlow.vae_samples}
+      max_epochs: ${recipe.dlow.vae_epochs}
+      samples_per_epoch: ${recipe.dlow.vae_epoch_windows}
       lr: 1.0e-3
     dlow:
-      max_epochs: ${size.dlow.dlow_epochs}
-      samples_per_epoch: ${size.dlow.dlow_samples}
+      max_epochs: ${recipe.dlow.mapping_epochs}
+      samples_per_epoch: ${recipe.dlow.mapping_epoch_windows}
       lr: 1.0e-4
       batch_size: 32
