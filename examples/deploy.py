@@ -41,7 +41,7 @@ def load_test_data(model_file: str | Path, cache_dir: str | Path) -> Any:
     """The set-up data module of the dataset the model file was trained on."""
     from hydra.utils import instantiate
 
-    from prediflow.lit.checkpoints import load_model_file
+    from prediflow.modelfile import load_model_file
     from prediflow.tasks.evaluate import eval_data_config
 
     blob = load_model_file(model_file)

@@ -33,13 +33,14 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from prediflow.inputs import flatten_poses
 from prediflow.models.predictors.diffusion import history_projector
 from prediflow.models.predictors.swiftdiff import SwiftDiff
 from prediflow.models.refiners.base import AGGREGATIONS, RegressionRefiner
 from prediflow.models.refiners.energy import EnergyRefiner
 from prediflow.models.refiners.flow import FlowRefiner
 from prediflow.ops.padding import pad_last_frame
-from prediflow.pipeline import PrediFlow, flatten_poses
+from prediflow.pipeline import PrediFlow
 
 NOISE_NAMES = ("noise_pred", "noise_complete", "noise_refine")
 

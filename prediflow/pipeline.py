@@ -34,8 +34,6 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -43,212 +41,31 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from prediflow.inputs import (
+    Deployment,
+    as_count,
+    as_tensor,
+    check_agg,
+    check_count,
+    check_finite_output,
+    check_poses,
+    check_robot_matches,
+    flatten_poses,
+)
+from prediflow.modelfile import load_model_file
+from prediflow.models.build import Dims, build_predictor_net, build_refiner_net
 from prediflow.models.nn.precision import cast_network
+from prediflow.models.predictors.base import FrozenPredictor
+from prediflow.models.refiners.base import InteractionSETransformerNet
 from prediflow.ops.dct import dct_matrix
 from prediflow.ops.padding import pad_last_frame
+from prediflow.streaming import StreamingPredictor
 
-AGGREGATIONS = ("mean", "all")
+#: The public API (README, examples/deploy.py): the pipeline, its loader, and the deployment
+#: helpers that live in :mod:`prediflow.inputs` and :mod:`prediflow.streaming`.
+__all__ = ["Deployment", "PrediFlow", "StreamingPredictor", "flatten_poses", "load_pipeline"]
 
 log = logging.getLogger(__name__)
-
-
-def flatten_poses(x: Tensor) -> Tensor:
-    """(..., T, J, 3) -> (..., T, 3J), joint-major."""
-    if x.dim() < 3 or x.shape[-1] != 3:
-        raise ValueError(f"expected poses (..., T, J, 3), got shape {tuple(x.shape)}")
-    return x.reshape(*x.shape[:-2], x.shape[-2] * 3)
-
-
-# --------------------------------------------------------------------------- input checks
-def _is_real_dtype(dtype: torch.dtype) -> bool:
-    """Whether a torch dtype is a float or integer dtype (not bool, not complex)."""
-    return dtype != torch.bool and not dtype.is_complex
-
-
-def _all_finite(x: Tensor) -> bool:
-    """Whether every element of ``x`` is finite (integer tensors always are)."""
-    return not x.is_floating_point() or bool(torch.isfinite(x).all())
-
-
-def _as_tensor(x: Any, name: str, like: Tensor) -> Tensor:
-    """Convert a real-valued array to a tensor with ``like``'s dtype and device.
-
-    Args:
-        x: a ``torch.Tensor`` or ``numpy.ndarray`` of any float or integer dtype, any shape.
-        name: the argument's name, for error messages (``"human"``, ``"robot"``).
-        like: a tensor with the target dtype and device (the model's parameters).
-
-    Returns:
-        ``x`` as a tensor of ``like.dtype`` on ``like.device``, same shape (no copy if it
-        already is one).
-
-    Raises:
-        TypeError: for anything but a real-valued tensor/array (lists, strings, bool, complex).
-        ValueError: if ``x`` contains NaN/inf, or values beyond the range of ``like.dtype``.
-    """
-    if isinstance(x, np.ndarray):
-        if x.dtype.kind not in "iuf":
-            raise TypeError(
-                f"{name} must be a float or integer array, got a numpy array of dtype {x.dtype}"
-            )
-        src = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float64))
-    elif isinstance(x, Tensor):
-        if not _is_real_dtype(x.dtype):
-            raise TypeError(f"{name} must be a float or integer tensor, got dtype {x.dtype}")
-        src = x
-    else:
-        raise TypeError(
-            f"{name} must be a torch.Tensor or numpy.ndarray of poses, got {type(x).__name__}"
-        )
-    if not _all_finite(src):
-        raise ValueError(f"{name} contains NaN or inf")
-    out = src.to(device=like.device, dtype=like.dtype)
-    if not _all_finite(out):
-        biggest = src.abs().max().item()
-        raise ValueError(
-            f"{name} has values beyond the range of {like.dtype} (max |x| = {biggest:.3g}); "
-            "poses are expected in metres"
-        )
-    return out
-
-
-def _as_count(value: Any, name: str) -> int:
-    """Validate a sample count (N or M): a Python or numpy integer >= 1, never a bool.
-
-    Raises:
-        ValueError: for bools, floats (even 3.0), strings, other types and values < 1.
-    """
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(
-            f"{name} must be an integer >= 1, got {value!r} of type {type(value).__name__}"
-        )
-    if value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {int(value)}")
-    return int(value)
-
-
-def _check_agg(agg: Any) -> str:
-    """Validate the aggregation mode: ``"mean"`` or ``"all"``."""
-    if not isinstance(agg, str) or agg not in AGGREGATIONS:
-        raise ValueError(f'agg must be "mean" or "all", got {agg!r}')
-    return agg
-
-
-@dataclass(frozen=True)
-class Deployment:
-    """The sampling settings a model is deployed with: what :meth:`PrediFlow.predict` and
-    :class:`StreamingPredictor` use when no ``n``/``m``/``agg`` is given.
-
-    A model file records them (its config's ``deploy`` entry: ``conf/train.yaml``), so a
-    preset such as ``experiment=realtime_cpu`` ships the N x M that meets its latency budget.
-
-    Args:
-        n: N coarse predictions (integer >= 1).
-        m: M residuals per coarse prediction (integer >= 1).
-        agg: ``"mean"`` or ``"all"``.
-
-    Raises:
-        ValueError: for a bad count or aggregation mode.
-    """
-
-    n: int = 50
-    m: int = 10
-    agg: str = "mean"
-
-    def __post_init__(self) -> None:
-        _as_count(self.n, "deploy.n")
-        _as_count(self.m, "deploy.m")
-        _check_agg(self.agg)
-
-    @classmethod
-    def from_config(cls, entry: Any) -> Deployment:
-        """``Deployment`` from a config's ``deploy`` mapping; ``None`` (older model files):
-        the defaults (50, 10, mean). Missing keys take their defaults.
-
-        Raises:
-            ValueError: if ``entry`` is not a mapping, holds unknown keys or bad values.
-        """
-        if entry is None:
-            return cls()
-        if not isinstance(entry, dict):
-            raise ValueError(f"deploy must be a mapping of n, m, agg, got {entry!r}")
-        unknown = set(entry) - {"n", "m", "agg"}
-        if unknown:
-            raise ValueError(f"deploy has unknown keys {sorted(unknown)}; allowed: n, m, agg")
-        return cls(**entry)
-
-    def resolve(self, n: Any, m: Any, agg: Any) -> tuple[int, int, str]:
-        """Each of ``n``, ``m``, ``agg`` validated, or this deployment's value where ``None``."""
-        return (
-            _as_count(self.n if n is None else n, "n"),
-            _as_count(self.m if m is None else m, "m"),
-            _check_agg(self.agg if agg is None else agg),
-        )
-
-
-def _check_poses(obs: Tensor, name: str, t_obs: int) -> None:
-    """Validate a (B, T, P, 3) observation with B >= 1, P >= 1 and T >= T_o.
-
-    Raises:
-        ValueError: naming ``name`` and the offending shape.
-    """
-    if obs.dim() != 4 or obs.shape[-1] != 3:
-        raise ValueError(f"{name} must be (B, T_o, J, 3), got {tuple(obs.shape)}")
-    if obs.shape[0] == 0:
-        raise ValueError(f"{name} is an empty batch (B = 0), got {tuple(obs.shape)}")
-    if obs.shape[2] == 0:
-        raise ValueError(f"{name} has zero joints/keypoints, got {tuple(obs.shape)}")
-    if obs.shape[1] < t_obs:
-        raise ValueError(f"{name} has {obs.shape[1]} frames, need T_o={t_obs}")
-
-
-def _check_robot_matches(human: Tensor, robot: Tensor) -> None:
-    """The robot observation (B, T, K, 3) must cover the same B windows and T frames as human.
-
-    Raises:
-        ValueError: for a robot of another rank, last dim, batch size or frame count.
-    """
-    if robot.dim() != 4 or robot.shape[-1] != 3:
-        raise ValueError(
-            f"robot must be (B, T, K, 3) like human {tuple(human.shape)}, got {tuple(robot.shape)}"
-        )
-    if robot.shape[0] != human.shape[0]:
-        raise ValueError(f"robot has batch size {robot.shape[0]} but human has {human.shape[0]}")
-    if robot.shape[1] != human.shape[1]:
-        raise ValueError(
-            f"robot has {robot.shape[1]} frames but human has {human.shape[1]}: "
-            "both streams must cover the same frames"
-        )
-
-
-def _check_count(got: int, want: int, name: str, what: str, t_obs: int) -> None:
-    """Refuse a joint (or keypoint) count other than the model's, in those terms.
-
-    Raises:
-        ValueError: e.g. ``human has 20 joints, the model expects 24 (human: (B, T_o=30, 24, 3)
-            in metres)``.
-    """
-    if got != want:
-        raise ValueError(
-            f"{name} has {got} {what}, the model expects {want} "
-            f"({name}: (B, T_o={t_obs}, {want}, 3) or (T_o, {want}, 3), in metres)"
-        )
-
-
-def _check_finite_output(x: Tensor, what: str, human: Tensor) -> None:
-    """Raise if a computed tensor overflowed although the (finite) input did not.
-
-    Args:
-        x: the computed tensor (DCT coefficients or poses).
-        what: what ``x`` is, for the message.
-        human: the (finite) input, to report its largest magnitude.
-    """
-    if not _all_finite(x):
-        biggest = human.abs().max().item() if human.numel() else 0.0
-        raise ValueError(
-            f"{what} is not finite (NaN or inf) although the input is: the input is probably "
-            f"out of range (positions are expected in metres; largest |value| = {biggest:.3g})"
-        )
 
 
 class PrediFlow(nn.Module):
@@ -325,8 +142,6 @@ class PrediFlow(nn.Module):
         denoisers; ``None`` for DLow). ``refiner``: the interaction-aware SE-Transformer of the
         flow, MeanFlow and deterministic refiners (``None`` for the GCN refiner or none).
         """
-        from prediflow.models.refiners.base import InteractionSETransformerNet
-
         inner = getattr(self.predictor, "predictor", self.predictor)  # FrozenPredictor
         pred_net = getattr(inner, "net", None)
         ref_net = getattr(self.refiner, "net", None)
@@ -430,7 +245,7 @@ class PrediFlow(nn.Module):
             TypeError: for non-array inputs or bool/complex dtypes.
             ValueError: for NaN/inf or values that do not fit the model's dtype.
         """
-        return _as_tensor(x, name, self._reference())
+        return as_tensor(x, name, self._reference())
 
     def encode(self, x_flat: Tensor) -> Tensor:
         """(..., T, D) -> (..., L, D) with the module's DCT matrix."""
@@ -461,10 +276,10 @@ class PrediFlow(nn.Module):
                 or a DCT that overflows (input out of range).
         """
         obs = self.as_input(obs, name)
-        _check_poses(obs, name, self.t_obs)
+        check_poses(obs, name, self.t_obs)
         flat = flatten_poses(obs[:, -self.t_obs :])  # (B, T_o, 3J)
         cond = self.encode(pad_last_frame(flat, self.n_frames))  # (B, L, 3J)
-        _check_finite_output(cond, f"the DCT of {name}", obs)
+        check_finite_output(cond, f"the DCT of {name}", obs)
         return cond
 
     def conditions(
@@ -481,18 +296,18 @@ class PrediFlow(nn.Module):
             ValueError: if a needed robot stream is missing or does not match ``human``.
         """
         human = self.as_input(human, "human")
-        _check_poses(human, "human", self.t_obs)
-        _check_count(human.shape[2], self.n_joints, "human", "joints", self.t_obs)
+        check_poses(human, "human", self.t_obs)
+        check_count(human.shape[2], self.n_joints, "human", "joints", self.t_obs)
         cond_h = self.condition(human, "human")
         if not self.needs_robot:
             return cond_h, None
         if robot is None:
             raise ValueError("robot_cond=true but no robot observation was given")
         robot = self.as_input(robot, "robot")
-        _check_robot_matches(human, robot)
-        _check_poses(robot, "robot", self.t_obs)
+        check_robot_matches(human, robot)
+        check_poses(robot, "robot", self.t_obs)
         if self.n_keypoints is not None:
-            _check_count(robot.shape[2], self.n_keypoints, "robot", "keypoints", self.t_obs)
+            check_count(robot.shape[2], self.n_keypoints, "robot", "keypoints", self.t_obs)
         cond_r = self.condition(robot, "robot")
         return cond_h, cond_r
 
@@ -525,15 +340,15 @@ class PrediFlow(nn.Module):
             TypeError: for non-array inputs.
             ValueError: for bad counts, ``agg``, shapes or values, and non-finite outputs.
         """
-        n, m, agg = _as_count(n, "n"), _as_count(m, "m"), _check_agg(agg)
+        n, m, agg = as_count(n, "n"), as_count(m, "m"), check_agg(agg)
         human = self.as_input(human, "human")
         cond_h, cond_r = self.conditions(human, robot)
         y_init = self.predictor.sample(cond_h, n, generator=generator)  # (B, N, L, D)
-        _check_finite_output(y_init, "the predictor's output", human)
+        check_finite_output(y_init, "the predictor's output", human)
         if self.refiner is None:
             return y_init, y_init
         y = self.refiner.refine(y_init, cond_h, cond_r, m=m, agg=agg, generator=generator)
-        _check_finite_output(y, "the refiner's output", human)
+        check_finite_output(y, "the refiner's output", human)
         return y_init, y
 
     @torch.inference_mode()
@@ -588,7 +403,7 @@ class PrediFlow(nn.Module):
             robot = None if robot is None else robot[None]
         _, y = self.sample_dct(human, robot, n, m, agg, generator)
         out = self.decode_future(y, human.shape[2])  # (B, S, T_p, J, 3)
-        _check_finite_output(out, "the predicted motion", human)
+        check_finite_output(out, "the predicted motion", human)
         return out[0] if single else out
 
     @classmethod
@@ -602,8 +417,8 @@ class PrediFlow(nn.Module):
 def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu") -> PrediFlow:
     """Load a model file (``<run>/checkpoints/prediflow.pt``) as a :class:`PrediFlow` in eval mode.
 
-    The file is read with ``torch.load(weights_only=True)`` and the networks are rebuilt from
-    the fixed registry; see :mod:`prediflow.lit.checkpoints`.
+    The file is read with ``torch.load(weights_only=True)`` (:mod:`prediflow.modelfile`) and the
+    networks are rebuilt from the fixed registry (:mod:`prediflow.models.build`).
 
     Args:
         path: the model file.
@@ -612,119 +427,25 @@ def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu") ->
     Raises:
         ValueError: if ``path`` is not a readable prediflow model file.
     """
-    from prediflow.lit.checkpoints import load_pipeline as load
-
-    return load(path, map_location=map_location)
-
-
-def _check_frame(frame: Tensor, name: str, buffered: deque[Tensor]) -> None:
-    """A streamed frame must be (P, 3), P >= 1, with the same P as the frames buffered."""
-    if frame.dim() != 2 or frame.shape[-1] != 3 or frame.shape[0] == 0:
-        raise ValueError(f"a {name} frame must be (P, 3) with P >= 1, got {tuple(frame.shape)}")
-    if buffered and buffered[-1].shape != frame.shape:
-        raise ValueError(
-            f"a {name} frame of shape {tuple(frame.shape)} follows frames of shape "
-            f"{tuple(buffered[-1].shape)}; call reset() to start a new stream"
-        )
-
-
-class StreamingPredictor:
-    """Feed frames one at a time (e.g. at 60 Hz); predict once T_o aligned frames are buffered.
-
-    The human and robot buffers always hold the same frames (the last T_o pushed ones).
-
-    Gap policy: if the model uses the robot (:attr:`PrediFlow.needs_robot`) and a frame
-    arrives without a robot frame, the frame cannot be aligned, so BOTH buffers are cleared,
-    the frame is dropped and :attr:`n_gaps` is incremented; predictions resume once T_o new
-    aligned frames have arrived. For a model without robot conditioning the robot argument is
-    ignored. An invalid frame (wrong type, shape, joint count, NaN/inf) raises
-    ``TypeError``/``ValueError`` and leaves the buffers untouched.
-
-    Args:
-        model: a :class:`PrediFlow`.
-        n, m, agg: sampling settings passed to :meth:`PrediFlow.predict` (validated here);
-            ``None``: the model's :attr:`PrediFlow.deploy` values (its model file's preset).
-
-    Raises:
-        ValueError: for bad ``n``, ``m`` or ``agg``.
-    """
-
-    def __init__(
-        self,
-        model: PrediFlow,
-        n: int | None = None,
-        m: int | None = None,
-        agg: str | None = None,
-    ) -> None:
-        self.model = model
-        self.n, self.m, self.agg = model.deploy.resolve(n, m, agg)
-        self.n_gaps = 0
-        self._human: deque[Tensor] = deque(maxlen=model.t_obs)
-        self._robot: deque[Tensor] = deque(maxlen=model.t_obs)
-
-    @property
-    def ready(self) -> bool:
-        """Whether T_o (aligned) frames have been received since the start or the last reset."""
-        return len(self._human) == self.model.t_obs
-
-    def reset(self) -> None:
-        """Forget all buffered frames (e.g. at the start of a new stream)."""
-        self._human.clear()
-        self._robot.clear()
-
-    def push(
-        self,
-        human: Tensor | np.ndarray,
-        robot: Tensor | np.ndarray | None = None,
-        predict: bool = True,
-    ) -> Tensor | None:
-        """Add one frame; return predictions once T_o aligned frames are buffered.
-
-        Args:
-            human: (J, 3) human poses of this frame (tensor or numpy, any float/int dtype).
-            robot: (K, 3) robot keypoints of the same frame; ``None`` is a gap if the model
-                uses the robot (see the class docstring), ignored otherwise.
-            predict: ``False`` only buffers the frame. To fit a frame budget that one
-                prediction exceeds, predict on every k-th frame and buffer the others.
-
-        Returns:
-            (S, T_p, J, 3) predicted futures, or ``None`` until T_o aligned frames arrived
-            (and always with ``predict=False``).
-
-        Raises:
-            TypeError, ValueError: for an invalid frame (the buffers are not modified).
-        """
-        h = self.model.as_input(human, "human")
-        _check_frame(h, "human", self._human)
-        if h.shape[0] != self.model.n_joints:
-            raise ValueError(
-                f"a human frame has {h.shape[0]} joints, the model expects {self.model.n_joints}"
-            )
-        r: Tensor | None = None
-        if self.model.needs_robot:
-            if robot is None:
-                self.reset()
-                self.n_gaps += 1
-                return None
-            r = self.model.as_input(robot, "robot")
-            _check_frame(r, "robot", self._robot)
-            want = self.model.n_keypoints
-            if want is not None and r.shape[0] != want:
-                raise ValueError(
-                    f"a robot frame has {r.shape[0]} keypoints, the model expects {want}"
-                )
-        self._human.append(h)
-        if r is not None:
-            self._robot.append(r)
-        if not self.ready or not predict:
-            return None
-        robot_obs = torch.stack(list(self._robot)) if r is not None else None  # (T_o, K, 3)
-        return self.model.predict(
-            torch.stack(list(self._human)), robot_obs, n=self.n, m=self.m, agg=self.agg
-        )
-
-
-def describe(model: PrediFlow) -> dict[str, Any]:
-    """Parameter counts of the pipeline's parts."""
-    count = lambda mod: 0 if mod is None else sum(p.numel() for p in mod.parameters())  # noqa: E731
-    return {"predictor_params": count(model.predictor), "refiner_params": count(model.refiner)}
+    blob = load_model_file(path, map_location)
+    cfg, dims = blob["config"], Dims.of(blob["dims"])
+    predictor = build_predictor_net(cfg["predictor"], dims)
+    predictor.load_state_dict(blob["predictor"])
+    refiner = None
+    if blob.get("refiner") is not None:
+        refiner = build_refiner_net(cfg["refiner"], dims, bool(cfg["robot_cond"]))
+        refiner.load_state_dict(blob["refiner"])
+    try:
+        deploy = Deployment.from_config(cfg.get("deploy"))
+    except ValueError as err:
+        raise ValueError(f"checkpoint {path} is not a valid prediflow model file: {err}") from err
+    model = PrediFlow(
+        FrozenPredictor(predictor),
+        refiner,
+        dims.t_obs,
+        dims.t_pred,
+        dims.n_coeffs,
+        bool(cfg.get("robot_cond", False)) and refiner is not None,
+        deploy=deploy,
+    )
+    return model.to(map_location).eval()

@@ -33,9 +33,9 @@ from typing import Any
 import torch
 from torch import nn
 
-from prediflow.lit.schedule import ema_update
 from prediflow.metrics.timing import device_name
 from prediflow.models.registry import build_net
+from prediflow.optim import ema_update
 
 SHAPES = {"t_obs": 30, "t_pred": 120, "n_coeffs": 20, "n_joints": 24, "n_keypoints": 8}
 BATCH = 256

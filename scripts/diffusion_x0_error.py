@@ -25,7 +25,7 @@ from prediflow.data.catalog import compose_data_cfg
 from prediflow.data.windows import fixed_windows
 from prediflow.metrics.timing import device_name
 from prediflow.models.predictors.base import DiffusionPredictor
-from prediflow.tasks.pretrain import load_predictor_file
+from prediflow.tasks.store import load_predictor_file
 
 TIMESTEPS = (50, 200, 500, 800, 900, 951, 981, 991)
 

@@ -16,7 +16,8 @@ paths, the device string):
     diff before.txt after.txt          # empty: byte-identical
 
 Each line is ``<relative path>[:<key>] <sha256 prefix>``; files are found recursively and listed
-as ``<argument's name>/<path below it>``, so two trees at different places compare.
+as ``<argument's name>/<path below it>``, and the current directory is spelt ``<here>`` in
+stored paths, so two trees at different places compare (run it from each tree's root).
 """
 
 from __future__ import annotations
@@ -44,28 +45,33 @@ def _digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-def tensor_items(obj: Any, prefix: str = "") -> Iterator[tuple[str, bytes, bool]]:
-    """``(key path, bytes, is a tensor)`` of every value nested in ``obj``, in sorted order."""
+def tensor_items(obj: Any, prefix: str = "", here: str = "") -> Iterator[tuple[str, bytes, bool]]:
+    """``(key path, bytes, is a tensor)`` of every value nested in ``obj``, in sorted order;
+    the directory ``here`` is spelt ``<here>`` in strings."""
     if isinstance(obj, torch.Tensor):
         t = obj.detach().cpu().contiguous()
         head = f"{t.dtype}{tuple(t.shape)}".encode()
         yield prefix, head + t.reshape(-1).view(torch.uint8).numpy().tobytes(), True
     elif isinstance(obj, dict):
         for key in sorted(obj, key=str):
-            yield from tensor_items(obj[key], f"{prefix}/{key}")
+            yield from tensor_items(obj[key], f"{prefix}/{key}", here)
     elif isinstance(obj, list | tuple):
         for i, item in enumerate(obj):
-            yield from tensor_items(item, f"{prefix}[{i}]")
+            yield from tensor_items(item, f"{prefix}[{i}]", here)
     else:
-        yield prefix, repr(obj).encode(), False
+        text = repr(obj.replace(here, "<here>") if isinstance(obj, str) and here else obj)
+        yield prefix, text.encode(), False
 
 
-def strip_volatile(obj: Any) -> Any:
-    """``obj`` (parsed JSON) without the keys of :data:`VOLATILE_KEYS`, at any depth."""
+def strip_volatile(obj: Any, here: str = "") -> Any:
+    """``obj`` (parsed JSON) without the keys of :data:`VOLATILE_KEYS`, at any depth, and with
+    the directory ``here`` spelt ``<here>`` in every string (run paths differ between trees)."""
     if isinstance(obj, dict):
-        return {k: strip_volatile(v) for k, v in obj.items() if k not in VOLATILE_KEYS}
+        return {k: strip_volatile(v, here) for k, v in obj.items() if k not in VOLATILE_KEYS}
     if isinstance(obj, list):
-        return [strip_volatile(v) for v in obj]
+        return [strip_volatile(v, here) for v in obj]
+    if isinstance(obj, str) and here:
+        return obj.replace(here, "<here>")
     return obj
 
 
@@ -77,7 +83,7 @@ def fingerprint_model(path: Path) -> tuple[str, str]:
     """
     state = torch.load(path, map_location="cpu", weights_only=True)
     weights, meta = hashlib.sha256(), hashlib.sha256()
-    for key, data, is_tensor in tensor_items(state):
+    for key, data, is_tensor in tensor_items(state, here=str(Path.cwd())):
         (weights if is_tensor else meta).update(key.encode() + b"\0" + data)
     return weights.hexdigest()[:16], meta.hexdigest()[:16]
 
@@ -94,7 +100,7 @@ def fingerprint_npz(path: Path) -> str:
 
 def fingerprint_metrics(path: Path) -> str:
     """Digest of ``metrics.json`` without its volatile keys."""
-    data = strip_volatile(json.loads(path.read_text()))
+    data = strip_volatile(json.loads(path.read_text()), str(Path.cwd()))
     return _digest(json.dumps(data, sort_keys=True).encode())
 
 

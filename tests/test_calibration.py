@@ -134,7 +134,7 @@ def test_evaluate_split_scores_calibration_for_model_and_predictor(tmp_path, cac
     from prediflow.models.predictors.base import FrozenPredictor
     from prediflow.models.refiners import MeanFlowRefiner
     from prediflow.pipeline import PrediFlow
-    from prediflow.tasks.train import setup_data
+    from prediflow.tasks.common import setup_data
     from tests.conftest import compose_cfg, tiny_overrides
 
     dm = setup_data(compose_cfg("train", tiny_overrides(tmp_path, cache_dir)))

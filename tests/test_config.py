@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 from hydra.utils import instantiate
 
-from prediflow.tasks.build import build_refiner_net, check_run_config
+from prediflow.models.build import build_refiner_net
+from prediflow.tasks.common import check_run_config
 from tests.conftest import CONF, compose_cfg, tiny_overrides
 
 COMBOS = [(r, c) for r in ("flow", "det", "gcn") for c in (True, False)]
@@ -23,7 +24,7 @@ def test_every_experiment_composes(task: str, experiment: str, tmp_path) -> None
 
 @pytest.mark.parametrize("predictor", ["swiftdiff", "transfusion", "humanmac", "dlow"])
 def test_every_predictor_composes_and_builds(predictor: str, tmp_path) -> None:
-    from prediflow.tasks.build import build_predictor_net
+    from prediflow.models.build import build_predictor_net
 
     cfg = compose_cfg(
         "pretrain", [f"predictor={predictor}", "experiment=tiny", f"paths.output_dir={tmp_path}"]

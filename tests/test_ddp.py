@@ -156,7 +156,7 @@ def test_other_ranks_never_train_a_missing_predictor(tmp_path, no_rank) -> None:
         raise RuntimeError("trained")
 
     trained: list = []
-    no_rank.setattr(pretrain, "_read_cached", read)
+    no_rank.setattr(pretrain, "read_cached", read)
     no_rank.setattr(pretrain, "train_predictor", train)
     no_rank.setattr(pretrain, "wait_for_rank_zero", partial(wait_for_rank_zero, poll_s=0.01))
     no_rank.setenv("LOCAL_RANK", "1")
@@ -164,7 +164,7 @@ def test_other_ranks_never_train_a_missing_predictor(tmp_path, no_rank) -> None:
     assert len(reads) == 3 and not trained
     # Rank 0 trains it, in one process although the run is DDP.
     no_rank.delenv("LOCAL_RANK")
-    no_rank.setattr(pretrain, "_read_cached", lambda path, dm: None)  # no cache file yet
+    no_rank.setattr(pretrain, "read_cached", lambda path, dm: None)  # no cache file yet
     with pytest.raises(RuntimeError, match="trained"):
         pretrain.obtain_predictor_from(cfg.predictor, cfg, dm)
     (run_cfg,) = trained

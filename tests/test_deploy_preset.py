@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from prediflow.lit.checkpoints import load_model_file
+from prediflow.modelfile import load_model_file
 from prediflow.pipeline import Deployment, StreamingPredictor, load_pipeline
 from tests.conftest import compose_cfg, tiny_overrides
 from tests.test_first_hour_deploy import write_tiny_model

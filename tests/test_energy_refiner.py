@@ -105,10 +105,10 @@ def test_energy_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> Non
     from hydra.utils import instantiate
 
     from prediflow.lit.refiner_module import RefinerModule
+    from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of
     from prediflow.models.predictors.base import FrozenPredictor
     from prediflow.pipeline import PrediFlow
-    from prediflow.tasks.build import build_predictor_net, build_refiner_net, dims_of
-    from prediflow.tasks.train import setup_data
+    from prediflow.tasks.common import setup_data
 
     cfg = compose_cfg("train", [*tiny_overrides(tmp_path, cache_dir), "refiner=energy"])
     dm = setup_data(cfg)
@@ -116,7 +116,7 @@ def test_energy_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> Non
     refiner = build_refiner_net(cfg.refiner, dims, robot_cond=True)  # through the registry
     assert isinstance(refiner, EnergyRefiner) and refiner.n_draws == cfg.refiner.net.n_draws
     predictor = FrozenPredictor(build_predictor_net(cfg.predictor, dims))
-    model = PrediFlow(predictor, refiner, dims["t_obs"], dims["t_pred"], dims["n_coeffs"], True)
+    model = PrediFlow(predictor, refiner, dims.t_obs, dims.t_pred, dims.n_coeffs, True)
     module = RefinerModule(model, lr=1e-3, alpha_batches=1, val_n=2, val_m=2, fps=dm.fps)
     trainer = instantiate(
         cfg.trainer, logger=False, max_steps=2, limit_val_batches=1, enable_checkpointing=False
@@ -127,7 +127,7 @@ def test_energy_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> Non
     assert any(not torch.equal(before[k], v) for k, v in refiner.state_dict().items())
     model.eval()
     item = dm.eval_dataset("test")[0]
-    t_obs, J = dims["t_obs"], dims["n_joints"]
+    t_obs, J = dims.t_obs, dims.n_joints
     human, robot = item["human"][None, :t_obs], item["robot"][None, :t_obs]
     out = model.predict(human, robot, n=3, m=4, agg="all")
-    assert out.shape == (1, 12, dims["t_pred"], J, 3) and bool(torch.isfinite(out).all())
+    assert out.shape == (1, 12, dims.t_pred, J, 3) and bool(torch.isfinite(out).all())

@@ -96,7 +96,7 @@ def tiny_model(dm, refiner: str):  # noqa: ANN001, ANN201
 
 @pytest.fixture(scope="module")
 def dm(tmp_path_factory: pytest.TempPathFactory, cache_dir):  # noqa: ANN001, ANN201
-    from prediflow.tasks.train import setup_data
+    from prediflow.tasks.common import setup_data
     from tests.conftest import compose_cfg, tiny_overrides
 
     tmp = tmp_path_factory.mktemp("eval_speed")

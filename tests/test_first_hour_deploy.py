@@ -24,9 +24,9 @@ def write_tiny_model(
 ) -> Path:
     """An untrained tiny pipeline model file on hrc_sim_tiny (robot-conditioned flow refiner);
     ``cfg``: the composed run config to store (default: the tiny one)."""
-    from prediflow.lit.checkpoints import save_model_file
-    from prediflow.tasks.build import build_predictor_net, build_refiner_net, dims_of, plain
-    from prediflow.tasks.train import setup_data
+    from prediflow.modelfile import save_model_file
+    from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of, plain
+    from prediflow.tasks.common import setup_data
 
     if cfg is None:
         cfg = compose_cfg("train", tiny_overrides(out_dir, cache_dir))

@@ -156,7 +156,7 @@ def test_mean_of_samples_is_no_worse_than_the_mean_sample(toy: list[Trial]) -> N
 
 
 def test_evaluate_split_scores_the_knn_reference(tmp_path, cache_dir) -> None:
-    from prediflow.tasks.train import setup_data
+    from prediflow.tasks.common import setup_data
 
     cfg = compose_cfg("train", tiny_overrides(tmp_path, cache_dir))
     dm = setup_data(cfg)

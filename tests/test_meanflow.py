@@ -288,19 +288,19 @@ def test_meanflow_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> N
     from hydra.utils import instantiate
 
     from prediflow.lit.refiner_module import RefinerModule
+    from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of
     from prediflow.models.predictors.base import FrozenPredictor
     from prediflow.pipeline import PrediFlow
-    from prediflow.tasks.build import build_predictor_net, build_refiner_net, dims_of
-    from prediflow.tasks.train import setup_data
+    from prediflow.tasks.common import setup_data
 
     cfg = compose_cfg("train", [*tiny_overrides(tmp_path, cache_dir), "refiner=meanflow"])
     assert cfg.refiner.name == "meanflow" and cfg.refiner.net.equal_frac == 0.75
     dm = setup_data(cfg)
     dims = dims_of(dm)
     refiner = build_refiner_net(cfg.refiner, dims, robot_cond=True)  # through the registry
-    assert isinstance(refiner, MeanFlowRefiner) and refiner.robot_dim == 3 * dims["n_keypoints"]
+    assert isinstance(refiner, MeanFlowRefiner) and refiner.robot_dim == 3 * dims.n_keypoints
     predictor = FrozenPredictor(build_predictor_net(cfg.predictor, dims))
-    model = PrediFlow(predictor, refiner, dims["t_obs"], dims["t_pred"], dims["n_coeffs"], True)
+    model = PrediFlow(predictor, refiner, dims.t_obs, dims.t_pred, dims.n_coeffs, True)
     module = RefinerModule(model, lr=1e-3, alpha_batches=1, val_n=2, val_m=2, fps=dm.fps)
     trainer = instantiate(
         cfg.trainer,
@@ -317,10 +317,10 @@ def test_meanflow_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> N
     assert any(not torch.equal(before[k], v) for k, v in refiner.state_dict().items())
     model.eval()
     item = dm.eval_dataset("test")[0]
-    t_obs = dims["t_obs"]
+    t_obs = dims.t_obs
     human = item["human"][None, :t_obs]
     robot = item["robot"][None, :t_obs]
-    J = dims["n_joints"]
+    J = dims.n_joints
     out = model.predict(human, robot, n=3, m=4)
-    assert out.shape == (1, 3, dims["t_pred"], J, 3) and bool(torch.isfinite(out).all())
-    assert model.predict(human, robot, n=3, m=4, agg="all").shape == (1, 12, dims["t_pred"], J, 3)
+    assert out.shape == (1, 3, dims.t_pred, J, 3) and bool(torch.isfinite(out).all())
+    assert model.predict(human, robot, n=3, m=4, agg="all").shape == (1, 12, dims.t_pred, J, 3)

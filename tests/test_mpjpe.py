@@ -129,7 +129,7 @@ def test_accumulator_reports_mpjpe_overall_and_per_group() -> None:
 
 @pytest.fixture(scope="module")
 def dm(tmp_path_factory: pytest.TempPathFactory, cache_dir):  # noqa: ANN001, ANN201
-    from prediflow.tasks.train import setup_data
+    from prediflow.tasks.common import setup_data
     from tests.conftest import compose_cfg, tiny_overrides
 
     tmp = tmp_path_factory.mktemp("mpjpe")

@@ -132,7 +132,7 @@ def test_se_transformer_adaln_identity_at_init_ignores_cond():
 
 
 def test_ema_warmup_forgets_the_init_after_one_step() -> None:
-    from prediflow.lit.schedule import ema_decay_at, ema_update
+    from prediflow.optim import ema_decay_at, ema_update
 
     assert ema_decay_at(0, 0.999, 10.0) == pytest.approx(0.1)
     assert ema_decay_at(10_000, 0.999, 10.0) == 0.999

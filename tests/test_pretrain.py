@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from prediflow.lit.checkpoints import load_model_file
+from prediflow.modelfile import load_model_file
 from tests.conftest import compose_cfg, tiny_overrides
 
 
@@ -90,7 +90,7 @@ def test_swiftdiff_data_is_the_student_trained_on_data_with_its_own_schedule() -
 def test_cache_key_follows_the_training_recipe_not_the_seed(tmp_path) -> None:
     from types import SimpleNamespace
 
-    from prediflow.tasks.build import predictor_cache_path, training_recipe
+    from prediflow.tasks.store import predictor_cache_path, training_recipe
 
     def dm(**kw):
         base = {"samples_per_epoch": 8192, "batch_size": 256, "augment_p": {"p_rotate": 0.5}}
@@ -115,8 +115,8 @@ def test_a_stage_trains_on_its_own_batch_size_and_restores_the_runs(tmp_path) ->
     import lightning as L
     from omegaconf import OmegaConf
 
+    from prediflow.tasks.common import setup_data
     from prediflow.tasks.pretrain import train_predictor
-    from prediflow.tasks.train import setup_data
 
     cfg = compose_cfg(
         "pretrain",

@@ -7,7 +7,7 @@ import json
 import pytest
 import torch
 
-from prediflow.lit.checkpoints import load_model_file
+from prediflow.modelfile import load_model_file
 from prediflow.pipeline import PrediFlow, StreamingPredictor
 from tests.conftest import compose_cfg, tiny_overrides
 

@@ -60,7 +60,7 @@ class BenchConfig:
 
 
 def data_dims(data_cfg: Any) -> dict[str, Any]:
-    """Shape facts of a data config (as :func:`prediflow.tasks.build.dims_of` of its module)."""
+    """Shape facts of a data config (as :func:`prediflow.models.build.dims_of` of its module)."""
     fps = float(data_cfg.fps)
     return {
         "t_obs": int(round(float(data_cfg.obs_seconds) * fps)),
@@ -105,8 +105,8 @@ def build_pipeline(
     Returns:
         The pipeline; the refiner's alpha is 1.
     """
+    from prediflow.models.build import build_predictor_net, build_refiner_net
     from prediflow.models.predictors.base import FrozenPredictor
-    from prediflow.tasks.build import build_predictor_net, build_refiner_net
 
     cfg = compose_run_config(
         [f"size={size}", f"refiner={refiner}", f"predictor={predictor}", f"data={data}"]

@@ -15,11 +15,11 @@ import lightning as L
 import torch
 from torch import Tensor, nn
 
-from prediflow.lit.schedule import ema_decay_at, ema_update, warmup_cosine_optimizer
+from prediflow.inputs import flatten_poses
 from prediflow.metrics.calibration import energy_score
 from prediflow.metrics.displacement import per_window_metrics
 from prediflow.models.predictors.base import Predictor
-from prediflow.pipeline import flatten_poses
+from prediflow.optim import ema_decay_at, ema_update, warmup_cosine_optimizer
 
 
 @torch.no_grad()
@@ -58,7 +58,7 @@ class PredictorModule(L.LightningModule):
         trainee: module with ``loss(x_full)``; its trainable parameters are optimised.
         lr, weight_decay, warmup_frac: optimiser and schedule.
         ema_decay: EMA decay of ``ema_target`` (``None``: off).
-        ema_warmup: EMA warm-up constant (:func:`~prediflow.lit.schedule.ema_decay_at`; 0: off).
+        ema_warmup: EMA warm-up constant (:func:`~prediflow.optim.ema_decay_at`; 0: off).
         ema_target: the sub-module whose EMA is kept (default: ``trainee``), e.g. the student of a
             distiller.
         val_n: samples per validation window for the sample metrics (0: off). When the trained

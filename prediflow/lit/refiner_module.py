@@ -11,9 +11,10 @@ import torch
 from torch import Tensor, nn
 
 from prediflow.flow.path import estimate_alpha
-from prediflow.lit.schedule import ema_decay_at, ema_update, warmup_cosine_optimizer
+from prediflow.inputs import flatten_poses
 from prediflow.metrics.accumulator import MotionMetrics
-from prediflow.pipeline import PrediFlow, flatten_poses
+from prediflow.optim import ema_decay_at, ema_update, warmup_cosine_optimizer
+from prediflow.pipeline import PrediFlow
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +30,7 @@ class RefinerModule(L.LightningModule):
         model: the pipeline (its predictor must be wrapped in ``FrozenPredictor``).
         lr, weight_decay, warmup_frac: AdamW and the warm-up + cosine schedule.
         ema_decay: EMA of the refiner weights used for validation/test (``None``: off).
-        ema_warmup: EMA warm-up constant (:func:`~prediflow.lit.schedule.ema_decay_at`; 0: off).
+        ema_warmup: EMA warm-up constant (:func:`~prediflow.optim.ema_decay_at`; 0: off).
         alpha_batches: training batches used for α.
         alpha_scale: factor applied to the estimated α (1.0: unit-variance residuals).
         val_n, val_m, agg: sampling for the per-epoch validation metrics.

@@ -21,22 +21,9 @@ import numpy as np
 import torch
 from lightning.fabric.plugins import TorchCheckpointIO
 
+from prediflow.modelfile import replace_atomically
+
 LAST = "last.ckpt"
-
-
-def replace_atomically(write: Any, path: str | Path) -> Path:
-    """Call ``write(tmp_path)`` on a temp file beside ``path``, fsync it, rename onto ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
 
 
 def remove_stale_temps(folder: str | Path) -> list[Path]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import math
@@ -12,7 +13,35 @@ from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Callback
 from omegaconf import DictConfig
 
+from prediflow.models.build import plain
+
 log = logging.getLogger(__name__)
+
+REFINERS = ("flow", "meanflow", "energy", "det", "gcn", "none")
+
+
+def config_hash(obj: Any) -> str:
+    """Short stable hash of a (resolved) config fragment."""
+    return hashlib.sha1(json.dumps(plain(obj), sort_keys=True).encode()).hexdigest()[:10]
+
+
+def check_run_config(cfg: DictConfig) -> None:
+    """Fail early, naming the key, on configurations that cannot run."""
+    refiner = cfg.get("refiner")
+    name = None if refiner is None else refiner.get("name")
+    if name is not None and name not in REFINERS:
+        raise ValueError(f"refiner={name!r} is unknown; choose one of {REFINERS}")
+    ev = cfg.eval
+    for key in ("n", "m", "val_n", "val_m"):
+        if int(ev[key]) < 1:
+            raise ValueError(f"eval.{key} must be >= 1 (N and M count samples), got {ev[key]}")
+    if cfg.agg not in ("mean", "all"):
+        raise ValueError(f"agg must be 'mean' or 'all', got {cfg.agg!r}")
+    if cfg.robot_cond and name not in (None, "none") and cfg.data.get("n_keypoints") is None:
+        raise ValueError(
+            f"robot_cond=true but data={cfg.data.name} has no robot/partner stream "
+            "(data.n_keypoints is null); run with robot_cond=false"
+        )
 
 
 def run_label(task_name: str, override_dirname: str | None) -> str:
@@ -298,3 +327,11 @@ def write_json(path: str | Path, obj: dict[str, Any]) -> Path:
     tmp.write_text(json.dumps(clean(obj), indent=1, sort_keys=True))
     tmp.replace(path)
     return path
+
+
+def setup_data(cfg: DictConfig) -> Any:
+    """Instantiate and set up the datamodule of ``cfg.data``."""
+    dm = instantiate(cfg.data)
+    dm.prepare_data()
+    dm.setup()
+    return dm

@@ -43,7 +43,8 @@ from prediflow.data.catalog import compose_data_cfg, known_datasets
 from prediflow.data.datamodule import EVAL_SPLITS
 from prediflow.data.trial import Trial
 from prediflow.data.windows import WindowSpec
-from prediflow.lit.checkpoints import load_model_file, load_pipeline
+from prediflow.modelfile import load_model_file
+from prediflow.pipeline import load_pipeline
 from prediflow.report.wandb_run import log_run_results
 from prediflow.tasks.common import (
     apply_threads,
@@ -52,6 +53,7 @@ from prediflow.tasks.common import (
     resolve_device,
     write_json,
 )
+from prediflow.tasks.scoring import evaluate_model, run_summary
 
 log = logging.getLogger(__name__)
 
@@ -71,8 +73,6 @@ LAYOUT_FACTS = {
 
 def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Evaluate ``cfg.ckpt``; return ``(metrics, objects)``."""
-    from prediflow.tasks.train import evaluate_model, run_summary
-
     apply_threads(cfg)
     L.seed_everything(int(cfg.seed), workers=True)
     start = time.perf_counter()

@@ -18,7 +18,7 @@ import copy
 import itertools
 import logging
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +29,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import DictConfig, OmegaConf
 from torch import Tensor, nn
 
-from prediflow.data.cachefs import cache_lock
-from prediflow.lit.checkpoints import check_data_signature, load_model_file, save_model_file
+from prediflow.inputs import flatten_poses
 from prediflow.lit.distributed import (
     RankSeed,
     accelerator_defaults,
@@ -43,38 +42,37 @@ from prediflow.lit.distributed import (
 from prediflow.lit.plateau import plateau_from_config
 from prediflow.lit.predictor_module import PredictorModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
+from prediflow.modelfile import save_model_file
+from prediflow.models.build import build_predictor_net, dims_of, plain
 from prediflow.models.predictors.base import FrozenPredictor
+from prediflow.models.predictors.distill import Distiller, build_target_bank
 from prediflow.pipeline import PrediFlow
+from prediflow.report.curves import predictor_metric, run_convergence
 from prediflow.report.wandb_run import log_run_results
-from prediflow.tasks.build import (
-    build_predictor_net,
-    config_hash,
-    dims_of,
-    plain,
-    predictor_cache_path,
-    training_recipe,
-)
 from prediflow.tasks.common import (
     apply_threads,
     auto_resume,
     build_callbacks,
     build_loggers,
     close_loggers,
+    config_hash,
     reseed,
+    setup_data,
     stage_logging,
     write_json,
 )
+from prediflow.tasks.scoring import evaluate_model, run_summary
+from prediflow.tasks.store import (
+    cached_stage,
+    load_predictor_file,
+    predictor_cache_path,
+    predictor_lock,
+    read_cached,
+    training_dir,
+    training_recipe,
+)
 
 log = logging.getLogger(__name__)
-
-
-def predictor_lock(path: Path):  # noqa: ANN201 - a FileLock context manager
-    """The lock around training-or-reading one cached predictor.
-
-    It waits without a time limit: the holder may train for hours, and a holder that dies
-    releases the lock with its process.
-    """
-    return cache_lock(path, timeout=-1)
 
 
 # Data-module settings a ``predictor.train`` (or stage) config may override for its own fit.
@@ -195,8 +193,6 @@ def train_predictor(
         return predictor
     if mode != "distill":
         raise ValueError(f"predictor.train.mode must be 'data' or 'distill', got {mode!r}")
-    from prediflow.models.predictors.distill import Distiller
-
     if "teacher" not in pcfg:
         raise ValueError("predictor.train.mode=distill needs a predictor.teacher config")
     teacher = obtain_predictor_from(pcfg["teacher"], cfg, dm)
@@ -218,7 +214,7 @@ def train_predictor(
         student.load_state_dict(trained.state_dict())
         return student
     # Stage 1: a one-step model of the teacher's architecture, initialised from the teacher.
-    one_step = _cached_stage(
+    one_step = cached_stage(
         {"teacher": pcfg["teacher"], "stage": "one_step_teacher", "train": tcfg.get("one_step")},
         cfg,
         dm,
@@ -251,8 +247,6 @@ def train_predictor(
 
 def augmented_windows(dm: Any, batch_size: int) -> Iterator[Tensor]:
     """Flat training windows (B, T, 3J), epoch after epoch, augmented as the training sees them."""
-    from prediflow.pipeline import flatten_poses
-
     for epoch in itertools.count():
         ds = dm.train_dataset(epoch)
         for lo in range(0, len(ds), batch_size):
@@ -265,8 +259,6 @@ def attach_target_bank(trainee: nn.Module, tcfg: dict[str, Any], cfg: DictConfig
 
     The bank is drawn from the run's seed, so a resumed stage rebuilds the same one.
     """
-    from prediflow.models.predictors.distill import build_target_bank
-
     size = tcfg.get("target_bank")
     if not size:
         return
@@ -287,8 +279,6 @@ def _distil(
     tcfg: dict[str, Any],
     out_dir: Path,
 ) -> nn.Module:
-    from prediflow.models.predictors.distill import Distiller
-
     student.requires_grad_(True)
     trainee = Distiller(student, FrozenPredictor(teacher), stage=stage)
     attach_target_bank(trainee, tcfg, cfg, dm)
@@ -297,77 +287,12 @@ def _distil(
     return student
 
 
-def _cached_stage(
-    key_cfg: dict[str, Any],
-    cfg: DictConfig,
-    dm: Any,
-    build: Callable[[DictConfig], nn.Module],
-    arch_cfg: dict[str, Any],
-) -> nn.Module:
-    """Cache an intermediate model (e.g. the one-step teacher) under a ``ckpt=auto`` key.
-
-    ``build(cfg)`` trains it when it is missing, with a one-process trainer (under DDP, rank 0
-    trains it once; the other ranks wait for the file).
-    """
-    name = f"{arch_cfg.get('name', 'model')}_{key_cfg['stage']}"
-    path = predictor_cache_path(
-        {"name": name, **key_cfg}, cfg.paths.cache_dir, dm.signature(), training_recipe(dm)
-    )
-    dims = dims_of(dm)
-
-    def read() -> nn.Module | None:
-        if not path.is_file():
-            return None
-        try:
-            blob = load_model_file(path)
-            check_data_signature(blob, dm.signature(), path)
-            # Rebuilt from the current architecture config, never from the file's.
-            model = build_predictor_net(arch_cfg, dims)
-            model.load_state_dict(blob["predictor"])
-            return model
-        except (ValueError, RuntimeError) as err:
-            log.warning("cached stage %s is unusable (%s): training it again", path, err)
-            path.unlink(missing_ok=True)
-            return None
-
-    if process_rank() > 0:
-        return wait_for_rank_zero(read, lambda: predictor_lock(path), str(path))
-    with predictor_lock(path):
-        cached = read()
-        if cached is not None:
-            return cached
-        model = build(single_process(cfg))
-        save_model_file(
-            path,
-            "predictor",
-            {"predictor": arch_cfg, "stage": key_cfg},
-            dm.signature(),
-            dims,
-            model,
-        )
-    return model
-
-
 def diffusion_prediction(pcfg: Any) -> str | None:
     """The ``prediction`` (eps, v, x0) of a diffusion predictor or of a distilled one's teacher."""
     if str(pcfg.get("train", {}).get("mode", "data")) == "distill" and "teacher" in pcfg:
         return diffusion_prediction(pcfg["teacher"])
     value = (pcfg.get("net") or {}).get("prediction")
     return None if value is None else str(value)
-
-
-def load_predictor_file(path: str | Path, dm: Any) -> nn.Module:
-    """Load a predictor (or pipeline) model file, refusing one trained on other data."""
-    blob = load_model_file(path)
-    check_data_signature(blob, dm.signature(), path)
-    dims = dims_of(dm)
-    saved = blob["dims"]
-    for key in ("t_obs", "t_pred", "n_coeffs", "n_joints"):
-        if saved.get(key) != dims[key]:
-            raise ValueError(f"checkpoint {path} has {key}={saved.get(key)}, data has {dims[key]}")
-    predictor = build_predictor_net(blob["config"]["predictor"], dims)
-    predictor.load_state_dict(blob["predictor"])
-    return predictor
 
 
 def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.Module:
@@ -382,11 +307,11 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
     # Under DDP the other ranks never train it: rank 0 does, once, in one process.
     if process_rank() > 0:
         return wait_for_rank_zero(
-            lambda: _read_cached(path, dm), lambda: predictor_lock(path), str(path)
+            lambda: read_cached(path, dm), lambda: predictor_lock(path), str(path)
         )
     # One process trains a missing predictor; another one started meanwhile waits, then reads it.
     with predictor_lock(path):
-        cached = _read_cached(path, dm)
+        cached = read_cached(path, dm)
         if cached is not None:
             return cached
         log.info(
@@ -396,55 +321,6 @@ def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.
         save_model_file(
             path, "predictor", {"predictor": pcfg}, dm.signature(), dims_of(dm), predictor
         )
-    return predictor
-
-
-def training_dir(path: Path) -> Path:
-    """Where the predictor cached at ``path`` trains and logs: ``.train-<key>`` beside it."""
-    return path.parent / f".train-{path.stem}"
-
-
-def stage_dirs(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> dict[str, Path]:
-    """The training folders of an ``auto`` predictor and of its teacher, where they exist.
-
-    A cached predictor trained inside a run logs under
-    ``<cache>/predictors/.train-<key>/`` (:func:`obtain_predictor_from`); a distilled one's
-    teacher has its own key. Returns ``{"teacher": dir, "predictor": dir}`` for those present.
-    """
-    pcfg = plain(pcfg)
-    found: dict[str, Path] = {}
-    named = [("teacher", pcfg.get("teacher"))] if pcfg.get("teacher") else []
-    for name, sub in [*named, ("predictor", pcfg)]:
-        if not isinstance(sub, dict) or sub.get("ckpt", "auto") != "auto":
-            continue
-        path = predictor_cache_path(sub, cfg.paths.cache_dir, dm.signature(), training_recipe(dm))
-        folder = training_dir(path)
-        if folder.is_dir():
-            found[name] = folder
-    return found
-
-
-def stage_convergence(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> dict[str, Any]:
-    """Convergence verdicts of a run's predictor stages (see :func:`stage_dirs`)."""
-    from prediflow.report.curves import predictor_metric, run_convergence
-
-    return {
-        name: dict(run_convergence(d, predictor_metric(d)), dir=str(d))
-        for name, d in stage_dirs(pcfg, cfg, dm).items()
-    }
-
-
-def _read_cached(path: Path, dm: Any) -> nn.Module | None:
-    """The cached predictor at ``path``; ``None`` (after a warning) if missing or unreadable."""
-    if not path.is_file():
-        return None
-    try:
-        predictor = load_predictor_file(path, dm)
-    except ValueError as err:  # truncated or torn entry: rebuild it
-        log.warning("cached predictor %s is unreadable (%s): training it again", path, err)
-        path.unlink(missing_ok=True)
-        return None
-    log.info("reusing predictor %s", path)
     return predictor
 
 
@@ -460,8 +336,6 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     and ``<run dir>/checkpoints/predictor.pt``. Under DDP only rank 0 writes and evaluates; the
     other ranks return ``({"rank": r}, objects)`` (:mod:`prediflow.lit.distributed`).
     """
-    from prediflow.tasks.train import evaluate_model, run_summary, setup_data
-
     apply_threads(cfg)
     L.seed_everything(int(cfg.seed), workers=True)
     out_dir = Path(cfg.paths.output_dir)
@@ -515,9 +389,9 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     model = PrediFlow(
         FrozenPredictor(predictor),
         None,
-        dims["t_obs"],
-        dims["t_pred"],
-        dims["n_coeffs"],
+        dims.t_obs,
+        dims.t_pred,
+        dims.n_coeffs,
         robot_cond=False,
     )
     cfg_eval = OmegaConf.merge(cfg, {"refiner": {"name": "none", "net": None}})
@@ -532,8 +406,6 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         metrics["config"]["prediction"] = diffusion_prediction(cfg.predictor)
         metrics["wall_s"] = time.perf_counter() - start
         if cfg.mode == "train":  # the ADE of the val sample mean (or val/loss)
-            from prediflow.report.curves import predictor_metric, run_convergence
-
             metrics["convergence"] = run_convergence(out_dir, predictor_metric(out_dir))
     write_json(out_dir / "metrics.json", metrics)
     log_run_results(loggers, metrics, model, dm, out_dir, seed=int(cfg.seed))

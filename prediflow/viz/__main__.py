@@ -25,6 +25,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -33,7 +34,6 @@ from prediflow.viz.windows import (
     WindowPrediction,
     check_windows,
     draw_window,
-    load_data,
     pick_windows,
     predict_stages,
     predict_window,
@@ -41,6 +41,35 @@ from prediflow.viz.windows import (
 )
 
 log = logging.getLogger("prediflow.viz")
+
+
+def load_data(model_file: Path, cache_dir: str | Path) -> tuple[Any, dict[str, Any]]:
+    """The set-up data module of the dataset the model file was trained on, and its config.
+
+    The data config is rebuilt from this repository's ``conf/data`` as ``evaluate.py`` does
+    (:func:`~prediflow.tasks.evaluate.eval_data_config`; here, in the command, because the
+    drawing code of :mod:`prediflow.viz.windows` sits beneath the tasks). Data with another
+    signature than the model's are drawn anyway, with a WARNING.
+    """
+    from hydra.utils import instantiate
+
+    from prediflow.modelfile import load_model_file
+    from prediflow.tasks.evaluate import eval_data_config
+
+    blob = load_model_file(model_file)
+    dm = instantiate(
+        eval_data_config(blob["config"].get("data"), None, str(cache_dir), model_file)
+    )
+    dm.prepare_data()
+    dm.setup()
+    if dm.signature() != blob["data_signature"]:
+        log.warning(
+            "the data rebuilt for %s (signature %s) differ from its training data (%s)",
+            model_file,
+            dm.signature(),
+            blob["data_signature"],
+        )
+    return dm, blob["config"]
 
 
 def _indices(values: Sequence[str]) -> list[int]:
@@ -178,7 +207,7 @@ def other_model(path: Path, dm: object) -> tuple[object, dict, int, str]:
     Raises:
         ValueError: its data differ from the first model's (other windows would be drawn).
     """
-    from prediflow.lit.checkpoints import load_model_file
+    from prediflow.modelfile import load_model_file
     from prediflow.pipeline import load_pipeline
 
     model_file, _ = resolve_model_file(path)

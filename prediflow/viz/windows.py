@@ -276,31 +276,3 @@ def draw_window(
             animate(**scene, out_path=stem.with_suffix(".gif"), every=gif_every, title=what)
         )
     return written
-
-
-def load_data(model_file: Path, cache_dir: str | Path) -> tuple[Any, dict[str, Any]]:
-    """The set-up data module of the dataset the model file was trained on, and its config.
-
-    The data config is rebuilt from this repository's ``conf/data`` as ``evaluate.py`` does
-    (:func:`~prediflow.tasks.evaluate.eval_data_config`). Data with another signature than the
-    model's are drawn anyway, with a WARNING.
-    """
-    from hydra.utils import instantiate
-
-    from prediflow.lit.checkpoints import load_model_file
-    from prediflow.tasks.evaluate import eval_data_config
-
-    blob = load_model_file(model_file)
-    dm = instantiate(
-        eval_data_config(blob["config"].get("data"), None, str(cache_dir), model_file)
-    )
-    dm.prepare_data()
-    dm.setup()
-    if dm.signature() != blob["data_signature"]:
-        log.warning(
-            "the data rebuilt for %s (signature %s) differ from its training data (%s)",
-            model_file,
-            dm.signature(),
-            blob["data_signature"],
-        )
-    return dm, blob["config"]

@@ -9,9 +9,10 @@ from typing import Any
 import pytest
 import torch
 
-from prediflow.lit.checkpoints import load_model_file, load_pipeline, save_model_file
+from prediflow.modelfile import load_model_file, save_model_file
+from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of, plain
 from prediflow.models.registry import build_net, resolve_net
-from prediflow.tasks.build import build_predictor_net, build_refiner_net, dims_of, plain
+from prediflow.pipeline import load_pipeline
 from tests.conftest import compose_cfg, tiny_overrides
 
 
@@ -28,7 +29,7 @@ def tiny(tmp_path_factory, cache_dir):
     """A tiny run config, its data module and an untrained pipeline model file."""
     tmp = tmp_path_factory.mktemp("model_files")
     cfg = compose_cfg("train", tiny_overrides(tmp, cache_dir))
-    from prediflow.tasks.train import setup_data
+    from prediflow.tasks.common import setup_data
 
     dm = setup_data(cfg)
     dims = dims_of(dm)
@@ -83,7 +84,7 @@ def test_unregistered_targets_are_refused_by_name(tiny, tmp_path, target: str) -
 
 
 def test_load_predictor_file_never_calls_a_stored_target(tiny, tmp_path) -> None:
-    from prediflow.tasks.pretrain import load_predictor_file
+    from prediflow.tasks.store import load_predictor_file
 
     victim = tmp_path / "victim.txt"
     path = crafted(
@@ -98,8 +99,7 @@ def test_cached_stage_never_calls_a_stored_target(tiny, tmp_path) -> None:
     """A crafted file planted where the one-step teacher's cache entry lives."""
     from omegaconf import OmegaConf
 
-    from prediflow.tasks.build import predictor_cache_path, training_recipe
-    from prediflow.tasks.pretrain import _cached_stage
+    from prediflow.tasks.store import cached_stage, predictor_cache_path, training_recipe
 
     victim = tmp_path / "victim.txt"
     cfg = OmegaConf.merge(tiny["cfg"], {"paths": {"cache_dir": str(tmp_path / "cache")}})
@@ -118,7 +118,7 @@ def test_cached_stage_never_calls_a_stored_target(tiny, tmp_path) -> None:
     # The stage rebuilds from the *current* architecture config, so the stored one is never
     # used; the file's weights fit that architecture and load.
     built = []
-    model = _cached_stage(key_cfg, cfg, dm, lambda: built.append(1), arch)
+    model = cached_stage(key_cfg, cfg, dm, lambda: built.append(1), arch)
     assert not built and isinstance(model, torch.nn.Module)
     assert not victim.exists()
 

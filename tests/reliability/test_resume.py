@@ -152,7 +152,7 @@ def test_truncated_cached_predictor_is_trained_again(tmp_path, caplog) -> None:
         again, _ = run_train(tmp_path / "b", cache, "refiner=none")
     assert any("is unreadable" in r.getMessage() for r in caplog.records)
     assert again["test"] == first["test"]  # retrained from the same seed: the same model
-    from prediflow.lit.checkpoints import load_model_file
+    from prediflow.modelfile import load_model_file
 
     assert load_model_file(entry)["kind"] == "predictor"
 

@@ -6,7 +6,8 @@ A ``prediflow.pt`` file holds plain containers and tensors only::
      "data_signature": str, "dims": {"t_obs", "t_pred", "n_coeffs", "n_joints", "n_keypoints"},
      "predictor": state_dict, "refiner": state_dict | None}
 
-so a trained model is rebuilt from its own config with no pickled Python objects.
+so a trained model is rebuilt from its own config with no pickled Python objects
+(:func:`prediflow.pipeline.load_pipeline`; ``dims`` is :class:`~prediflow.models.build.Dims`).
 
 A model file is untrusted data. :func:`load_model_file` checks its structure (plain values only,
 no OmegaConf interpolations, tensors in the state dicts) and the networks are rebuilt from the
@@ -16,11 +17,15 @@ called.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import nn
+
+from prediflow.models.build import Dims
 
 FORMAT = "prediflow/1"
 
@@ -30,7 +35,7 @@ def save_model_file(
     kind: str,
     config: dict[str, Any],
     data_signature: str,
-    dims: dict[str, Any],
+    dims: Dims | Mapping[str, Any],
     predictor: nn.Module,
     refiner: nn.Module | None = None,
 ) -> Path:
@@ -42,13 +47,30 @@ def save_model_file(
         "kind": kind,
         "config": config,
         "data_signature": data_signature,
-        "dims": dims,
+        "dims": Dims.of(dims).as_dict(),
         "predictor": _unwrap(predictor).state_dict(),
         "refiner": None if refiner is None else refiner.state_dict(),
     }
-    from prediflow.lit.resume import replace_atomically
-
     return replace_atomically(lambda tmp: torch.save(blob, tmp), path)
+
+
+def replace_atomically(write: Any, path: str | Path) -> Path:
+    """Call ``write(tmp_path)`` on a temp file beside ``path``, fsync it, rename onto ``path``.
+
+    The temp file is ``.<name>.<pid>.tmp``; :func:`prediflow.lit.resume.remove_stale_temps`
+    relies on that name to clean up after a killed writer.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
 
 
 def _unwrap(module: nn.Module) -> nn.Module:
@@ -144,37 +166,3 @@ def check_data_signature(blob: dict[str, Any], expected: str, path: str | Path) 
             f" has signature {expected!r} (another dataset, source config or window length). "
             "Use predictor.ckpt=auto to train a matching predictor."
         )
-
-
-def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu"):  # noqa: ANN201
-    """Rebuild a :class:`~prediflow.pipeline.PrediFlow` from a pipeline model file."""
-    from prediflow.models.predictors.base import FrozenPredictor
-    from prediflow.pipeline import Deployment, PrediFlow
-    from prediflow.tasks.build import build_predictor_net, build_refiner_net
-
-    blob = load_model_file(path, map_location)
-    cfg, dims = blob["config"], blob["dims"]
-    predictor = build_predictor_net(cfg["predictor"], dims)
-    predictor.load_state_dict(blob["predictor"])
-    refiner = None
-    if blob.get("refiner") is not None:
-        refiner = build_refiner_net(cfg["refiner"], dims, bool(cfg["robot_cond"]))
-        refiner.load_state_dict(blob["refiner"])
-    model = PrediFlow(
-        FrozenPredictor(predictor),
-        refiner,
-        dims["t_obs"],
-        dims["t_pred"],
-        dims["n_coeffs"],
-        bool(cfg.get("robot_cond", False)) and refiner is not None,
-        deploy=_deployment(cfg.get("deploy"), path, Deployment),
-    )
-    return model.to(map_location).eval()
-
-
-def _deployment(entry: Any, path: str | Path, cls: type) -> Any:
-    """The model file's ``deploy`` entry (default N, M, agg) as a ``Deployment``."""
-    try:
-        return cls.from_config(entry)
-    except ValueError as err:
-        raise ValueError(f"checkpoint {path} is not a valid prediflow model file: {err}") from err
