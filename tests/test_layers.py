@@ -25,9 +25,9 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "prediflow"
 
-#: Module-name prefix -> layer; the longest matching prefix wins.
+#: Module-name prefix -> layer; the longest matching prefix wins. The package's own
+#: ``__init__`` is layer 0; a new top-level module must be given a layer here.
 LAYERS = {
-    "prediflow": 0,
     "prediflow.ops": 0,
     "prediflow.flow": 0,
     "prediflow.metrics": 0,
@@ -40,6 +40,7 @@ LAYERS = {
     "prediflow.pipeline": 3,
     "prediflow.inputs": 3,
     "prediflow.streaming": 3,
+    "prediflow.residuals": 3,
     "prediflow.evaluation": 3,
     "prediflow.export": 3,
     "prediflow.report": 3,
@@ -90,10 +91,9 @@ def import_graph() -> dict[str, set[str]]:
         for node in _runtime_nodes(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 targets |= {resolve(a.name) for a in node.names if a.name.startswith("prediflow")}
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                if node.module.startswith("prediflow"):
-                    # ``from pkg import sub`` imports the submodule when there is one.
-                    targets |= {resolve(f"{node.module}.{a.name}") for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("prediflow"):
+                # ``from pkg import sub`` imports the submodule when there is one.
+                targets |= {resolve(f"{node.module}.{a.name}") for a in node.names}
         graph[name] = {t for t in targets if t is not None and t != name}
     return graph
 
@@ -102,7 +102,11 @@ def layer(name: str) -> int:
     """The layer of a module (see the module docstring)."""
     if name.endswith(".__main__"):
         return COMMAND
+    if name == "prediflow":
+        return 0
     prefixes = [p for p in LAYERS if name == p or name.startswith(p + ".")]
+    if not prefixes:
+        raise KeyError(f"{name} has no layer: add it to LAYERS in {__file__}")
     return LAYERS[max(prefixes, key=len)]
 
 
@@ -171,3 +175,5 @@ def test_the_layer_check_catches_an_upward_import() -> None:
     assert layer("prediflow.lit.refiner_module") > layer("prediflow.pipeline")
     assert layer("prediflow.models.build") > layer("prediflow.models.registry")
     assert layer("prediflow.viz.__main__") > layer("prediflow.tasks.evaluate")
+    with pytest.raises(KeyError, match="no layer"):
+        layer("prediflow.somewhere_new")

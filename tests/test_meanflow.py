@@ -287,10 +287,13 @@ def test_one_step_meanflow_refiner_keeps_the_residual_spread() -> None:
 def test_meanflow_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> None:
     from hydra.utils import instantiate
 
+    from torch.utils.data import DataLoader
+
     from prediflow.lit.refiner_module import RefinerModule
     from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of
     from prediflow.models.predictors.base import FrozenPredictor
     from prediflow.pipeline import PrediFlow
+    from prediflow.residuals import estimate_refiner_alpha
     from prediflow.tasks.common import setup_data
 
     cfg = compose_cfg("train", [*tiny_overrides(tmp_path, cache_dir), "refiner=meanflow"])
@@ -301,7 +304,9 @@ def test_meanflow_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> N
     assert isinstance(refiner, MeanFlowRefiner) and refiner.robot_dim == 3 * dims.n_keypoints
     predictor = FrozenPredictor(build_predictor_net(cfg.predictor, dims))
     model = PrediFlow(predictor, refiner, dims.t_obs, dims.t_pred, dims.n_coeffs, True)
-    module = RefinerModule(model, lr=1e-3, alpha_batches=1, val_n=2, val_m=2, fps=dm.fps)
+    module = RefinerModule(model, lr=1e-3, val_n=2, val_m=2, fps=dm.fps)
+    loader = DataLoader(dm.train_dataset(epoch=0), batch_size=dm.batch_size)
+    module.set_alpha(estimate_refiner_alpha(model, loader, n_batches=1))
     trainer = instantiate(
         cfg.trainer,
         logger=False,

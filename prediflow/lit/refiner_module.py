@@ -10,11 +10,10 @@ import lightning as L
 import torch
 from torch import Tensor, nn
 
-from prediflow.flow.path import estimate_alpha
-from prediflow.inputs import flatten_poses
 from prediflow.metrics.accumulator import MotionMetrics
 from prediflow.optim import ema_decay_at, ema_update, warmup_cosine_optimizer
 from prediflow.pipeline import PrediFlow
+from prediflow.residuals import coarse_draft, window_features
 
 log = logging.getLogger(__name__)
 
@@ -23,16 +22,15 @@ class RefinerModule(L.LightningModule):
     """Frozen predictor + trainable refiner.
 
     Each training window gets one fresh coarse prediction (under no-grad) and the refiner's loss
-    on its residual. α (the residual scale) is estimated on training residuals before the first
-    step and stored in the refiner's state (so in every checkpoint).
+    on its residual. α (the residual scale) is estimated by the task before ``fit``
+    (:func:`~prediflow.residuals.estimate_refiner_alpha`, then :meth:`set_alpha`) and stored in
+    the refiner's state (so in every checkpoint); ``fit`` refuses a refiner without it.
 
     Args:
         model: the pipeline (its predictor must be wrapped in ``FrozenPredictor``).
         lr, weight_decay, warmup_frac: AdamW and the warm-up + cosine schedule.
         ema_decay: EMA of the refiner weights used for validation/test (``None``: off).
         ema_warmup: EMA warm-up constant (:func:`~prediflow.optim.ema_decay_at`; 0: off).
-        alpha_batches: training batches used for α.
-        alpha_scale: factor applied to the estimated α (1.0: unit-variance residuals).
         val_n, val_m, agg: sampling for the per-epoch validation metrics.
         fps, horizons: for horizon errors in validation.
         hparams: the resolved run config, saved into checkpoints.
@@ -46,8 +44,6 @@ class RefinerModule(L.LightningModule):
         warmup_frac: float = 0.1,
         ema_decay: float | None = None,
         ema_warmup: float = 10.0,
-        alpha_batches: int = 8,
-        alpha_scale: float = 1.0,
         val_n: int = 10,
         val_m: int = 2,
         agg: str = "mean",
@@ -62,27 +58,12 @@ class RefinerModule(L.LightningModule):
         self.lr, self.weight_decay, self.warmup_frac = lr, weight_decay, warmup_frac
         self.ema_decay = ema_decay
         self.ema_warmup = float(ema_warmup)
-        self.alpha_batches = alpha_batches
-        self.alpha_scale = alpha_scale
         self.val_n, self.val_m, self.agg = val_n, val_m, agg
         self.ema: nn.Module | None = copy.deepcopy(model.refiner) if ema_decay else None
         if self.ema is not None:
             self.ema.requires_grad_(False)
         self.val_metrics = MotionMetrics(fps=fps, horizons_s=tuple(horizons))
         self.save_hyperparameters({"cfg": hparams or {}}, ignore=["model"])
-
-    # ------------------------------------------------------------------ helpers
-    def _features(self, batch: dict[str, Tensor]) -> dict[str, Tensor | None]:
-        human, robot = batch["human"], batch.get("robot")  # (B, T, J, 3), (B, T, K, 3)
-        y = self.model.encode(flatten_poses(human))  # (B, L, 3J)
-        t_obs = self.model.t_obs  # the model conditions on the observed frames only
-        obs_r = None if robot is None else robot[:, :t_obs]
-        cond_h, cond_r = self.model.conditions(human[:, :t_obs], obs_r)
-        return {"y": y, "cond_h": cond_h, "cond_r": cond_r}
-
-    def _coarse(self, cond_h: Tensor) -> Tensor:
-        with torch.no_grad():
-            return self.model.predictor.sample(cond_h, 1)[:, 0]  # (B, L, 3J)
 
     def eval_model(self) -> PrediFlow:
         """The pipeline with the EMA refiner if EMA is on (used for validation, test, export)."""
@@ -97,35 +78,26 @@ class RefinerModule(L.LightningModule):
             self.model.robot_cond,
         )
 
-    # ------------------------------------------------------------------ α estimation
-    def on_fit_start(self) -> None:
-        refiner = self.model.refiner
-        alpha = getattr(refiner, "alpha", None)
-        if alpha is None or not torch.isnan(alpha).any():
-            return  # no α, or already set (resumed run)
-        dm = self.trainer.datamodule
-        loader = torch.utils.data.DataLoader(dm.train_dataset(epoch=0), batch_size=dm.batch_size)
-        residuals = []
-        for i, batch in enumerate(loader):
-            if i >= self.alpha_batches:
-                break
-            batch = {
-                k: v.to(self.device) if isinstance(v, Tensor) else v for k, v in batch.items()
-            }
-            f = self._features(batch)
-            residuals.append(f["y"] - self._coarse(f["cond_h"]))
-        value = estimate_alpha(torch.cat(residuals)) * self.alpha_scale
-        refiner.set_alpha(value)
+    def set_alpha(self, value: float) -> None:
+        """Set the refiner's α (:func:`~prediflow.residuals.estimate_refiner_alpha`) and copy
+        the refiner into its EMA, which starts from the α-scaled weights."""
+        self.model.refiner.set_alpha(value)
         if self.ema is not None:
-            self.ema.load_state_dict(refiner.state_dict())
-        log.info("alpha = %.4f (residual std %.4f m)", value, 1.0 / value)
-        for lg in self.loggers:
-            lg.log_metrics({"alpha": value}, step=0)
+            self.ema.load_state_dict(self.model.refiner.state_dict())
+
+    def on_fit_start(self) -> None:
+        alpha = getattr(self.model.refiner, "alpha", None)
+        if alpha is not None and torch.isnan(alpha).any():
+            raise ValueError(
+                "the refiner's alpha is not set: estimate it before fit "
+                "(prediflow.residuals.estimate_refiner_alpha, then RefinerModule.set_alpha)"
+            )
 
     # ------------------------------------------------------------------ training
     def training_step(self, batch: dict[str, Tensor], batch_idx: int) -> Tensor:
-        f = self._features(batch)
-        loss = self.model.refiner.loss(f["y"], self._coarse(f["cond_h"]), f["cond_h"], f["cond_r"])
+        f = window_features(self.model, batch)
+        draft = coarse_draft(self.model, f["cond_h"])  # (B, L, 3J)
+        loss = self.model.refiner.loss(f["y"], draft, f["cond_h"], f["cond_r"])
         if not torch.isfinite(loss):
             raise FloatingPointError(
                 f"non-finite training loss {loss.item()} at step {self.global_step}"

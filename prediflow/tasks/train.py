@@ -21,8 +21,10 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig
+from torch.utils.data import DataLoader
 
 from prediflow.lit.distributed import (
     RankSeed,
@@ -40,6 +42,7 @@ from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import Deployment, PrediFlow
 from prediflow.report.curves import REFINER_METRIC, run_convergence
 from prediflow.report.wandb_run import log_run_results
+from prediflow.residuals import estimate_refiner_alpha
 from prediflow.tasks.common import (
     apply_threads,
     auto_resume,
@@ -101,8 +104,6 @@ def build_module(cfg: DictConfig, model: PrediFlow, dm: Any) -> RefinerModule:
         warmup_frac=float(cfg.optim.warmup_frac),
         ema_decay=cfg.optim.ema_decay,
         ema_warmup=float(cfg.optim.get("ema_warmup", 10.0)),
-        alpha_batches=int(cfg.optim.alpha_batches),
-        alpha_scale=float(cfg.optim.get("alpha_scale", 1.0)),
         val_n=int(cfg.eval.val_n),
         val_m=int(cfg.eval.val_m),
         agg=str(cfg.agg),
@@ -110,6 +111,26 @@ def build_module(cfg: DictConfig, model: PrediFlow, dm: Any) -> RefinerModule:
         horizons=tuple(cfg.eval.horizons),
         hparams=plain(cfg),
     )
+
+
+def fit_alpha(
+    cfg: DictConfig, module: RefinerModule, dm: Any, device: Any, loggers: list[Any]
+) -> None:
+    """Estimate the refiner's α before ``fit`` on the first ``optim.alpha_batches`` batches.
+
+    The batches are the epoch-0 training windows in order, unshuffled, on ``device`` (the
+    trainer's); a refiner without α, or with one already set, is left alone.
+    """
+    alpha = getattr(module.model.refiner, "alpha", None)
+    if alpha is None or not torch.isnan(alpha).any():
+        return
+    loader = DataLoader(dm.train_dataset(epoch=0), batch_size=dm.batch_size)
+    n, scale = int(cfg.optim.alpha_batches), float(cfg.optim.get("alpha_scale", 1.0))
+    value = estimate_refiner_alpha(module.model, loader, n, scale, device)
+    module.set_alpha(value)
+    log.info("alpha = %.4f (residual std %.4f m)", value, 1.0 / value)
+    for lg in loggers:
+        lg.log_metrics({"alpha": value}, step=0)
 
 
 def build_trainer(
@@ -173,6 +194,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         module = build_module(cfg, model, dm)
         trainer = build_trainer(cfg, loggers, ckpt_dir, fingerprint)
         ckpt_path = cfg.get("ckpt_path") or auto_resume(cfg, ckpt_dir, fingerprint)
+        if ckpt_path is None:  # a resumed fit restores α with the weights
+            fit_alpha(cfg, module, dm, trainer.strategy.root_device, loggers)
         trainer.fit(module, datamodule=dm, ckpt_path=ckpt_path, weights_only=True)
         objects.update(module=module, trainer=trainer)
         if trainer.interrupted:
