@@ -39,7 +39,7 @@ from prediflow.models.predictors.swiftdiff import SwiftDiff
 from prediflow.models.refiners.base import AGGREGATIONS, RegressionRefiner
 from prediflow.models.refiners.energy import EnergyRefiner
 from prediflow.models.refiners.flow import FlowRefiner
-from prediflow.ops.padding import pad_last_frame
+from prediflow.ops.dct import observation_dct
 from prediflow.pipeline import PrediFlow
 
 NOISE_NAMES = ("noise_pred", "noise_complete", "noise_refine")
@@ -88,7 +88,7 @@ class FixedSampler(nn.Module):
     def _condition(self, obs: Tensor) -> Tensor:
         """(B, T_o', P, 3) -> (B, L, 3P): DCT of the LastFrame-padded last T_o frames."""
         flat = flatten_poses(obs[:, -self.model.t_obs :])  # (B, T_o, 3P)
-        return self.model.encode(pad_last_frame(flat, self.model.n_frames))  # (B, L, 3P)
+        return observation_dct(flat, self.model.dct)  # (B, L, 3P)
 
     def _coarse(self, cond_h: Tensor, noise_pred: Tensor, noise_complete: Tensor) -> Tensor:
         """SwiftDiff's one-step sample with mask completion: (B, L, D) -> (B, N, L, D).

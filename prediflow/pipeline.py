@@ -57,8 +57,7 @@ from prediflow.models.build import Dims, build_predictor_net, build_refiner_net
 from prediflow.models.nn.precision import cast_network
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.models.refiners.base import InteractionSETransformerNet
-from prediflow.ops.dct import dct_matrix
-from prediflow.ops.padding import pad_last_frame
+from prediflow.ops.dct import dct_matrix, observation_dct
 from prediflow.streaming import StreamingPredictor
 
 #: The public API (README, examples/deploy.py): the pipeline, its loader, and the deployment
@@ -66,6 +65,23 @@ from prediflow.streaming import StreamingPredictor
 __all__ = ["Deployment", "PrediFlow", "StreamingPredictor", "flatten_poses", "load_pipeline"]
 
 log = logging.getLogger(__name__)
+
+
+def refiner_robot_cond(refiner: nn.Module | None, robot_cond: bool | None) -> bool:
+    """Whether a pipeline with ``refiner`` conditions on the robot: the refiner's ``robot_dim``.
+
+    Raises:
+        ValueError: if ``robot_cond`` is given and contradicts how the refiner was built.
+    """
+    if refiner is None or not hasattr(refiner, "robot_dim"):
+        return bool(robot_cond)
+    built = refiner.robot_dim is not None
+    if robot_cond is not None and bool(robot_cond) != built:
+        raise ValueError(
+            f"robot_cond={bool(robot_cond)} but the refiner was built with "
+            f"robot_dim={refiner.robot_dim}"
+        )
+    return built
 
 
 class PrediFlow(nn.Module):
@@ -83,7 +99,9 @@ class PrediFlow(nn.Module):
         t_obs: T_o observed frames.
         t_pred: T_p predicted frames.
         n_coeffs: L DCT coefficients kept.
-        robot_cond: whether the refiner takes the robot observation.
+        robot_cond: whether the refiner takes the robot observation; ``None``: as the refiner
+            was built (its ``robot_dim``, the single record of it), which a given value must
+            match.
         deploy: the default ``n``, ``m``, ``agg`` of :meth:`predict` (default 50, 10, mean).
     """
 
@@ -94,7 +112,7 @@ class PrediFlow(nn.Module):
         t_obs: int,
         t_pred: int,
         n_coeffs: int,
-        robot_cond: bool,
+        robot_cond: bool | None = None,
         deploy: Deployment | None = None,
     ) -> None:
         super().__init__()
@@ -102,7 +120,7 @@ class PrediFlow(nn.Module):
         self.predictor = predictor
         self.refiner = refiner
         self.t_obs, self.t_pred, self.n_coeffs = int(t_obs), int(t_pred), int(n_coeffs)
-        self.robot_cond = bool(robot_cond)
+        self.robot_cond = refiner_robot_cond(refiner, robot_cond)
         total = self.t_obs + self.t_pred
         self.register_buffer("dct", dct_matrix(total, n_coeffs), persistent=False)  # (L, T)
 
@@ -278,7 +296,7 @@ class PrediFlow(nn.Module):
         obs = self.as_input(obs, name)
         check_poses(obs, name, self.t_obs)
         flat = flatten_poses(obs[:, -self.t_obs :])  # (B, T_o, 3J)
-        cond = self.encode(pad_last_frame(flat, self.n_frames))  # (B, L, 3J)
+        cond = observation_dct(flat, self.dct)  # (B, L, 3J)
         check_finite_output(cond, f"the DCT of {name}", obs)
         return cond
 
@@ -445,7 +463,6 @@ def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu") ->
         dims.t_obs,
         dims.t_pred,
         dims.n_coeffs,
-        bool(cfg.get("robot_cond", False)) and refiner is not None,
         deploy=deploy,
     )
     return model.to(map_location).eval()

@@ -103,7 +103,6 @@ def test_one_step_energy_refiner_keeps_the_spread_the_flow_step_loses() -> None:
 
 def test_energy_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> None:
     from hydra.utils import instantiate
-
     from torch.utils.data import DataLoader
 
     from prediflow.lit.refiner_module import RefinerModule

@@ -286,7 +286,6 @@ def test_one_step_meanflow_refiner_keeps_the_residual_spread() -> None:
 
 def test_meanflow_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> None:
     from hydra.utils import instantiate
-
     from torch.utils.data import DataLoader
 
     from prediflow.lit.refiner_module import RefinerModule

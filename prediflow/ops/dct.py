@@ -14,6 +14,8 @@ import math
 import torch
 from torch import Tensor
 
+from prediflow.ops.padding import pad_last_frame
+
 
 def dct_matrix(
     n_frames: int,
@@ -77,3 +79,21 @@ def from_dct(y: Tensor, n_frames: int) -> Tensor:
         raise ValueError(f"from_dct expects (..., L, D), got shape {tuple(y.shape)}")
     mat = dct_matrix(n_frames, y.shape[-2], dtype=y.dtype, device=y.device)  # (L, T)
     return torch.matmul(mat.transpose(0, 1), y)  # (..., T, D)
+
+
+def observation_dct(obs: Tensor, dct: Tensor) -> Tensor:
+    """DCT of the LastFrame-padded observation: the condition every network is given.
+
+    The T_o observed frames are padded to the window's T frames by repeating the last one
+    (:func:`~prediflow.ops.padding.pad_last_frame`), then the first L coefficients are kept:
+    ``C = D_L @ pad(obs)`` (ANCHORS.md §0.2).
+
+    Args:
+        obs: (..., T_o, D) observed frames, T_o <= T.
+        dct: (L, T) matrix ``D_L`` of :func:`dct_matrix`; cast to ``obs``'s dtype.
+
+    Returns:
+        (..., L, D) condition, in ``obs``'s dtype.
+    """
+    padded = pad_last_frame(obs, dct.shape[-1])  # (..., T, D)
+    return torch.matmul(dct.to(obs.dtype), padded)  # (..., L, D)

@@ -1,7 +1,7 @@
 """The coarse-predictor interface, its frozen wrapper and the shared diffusion predictor.
 
 Every predictor works on the DCT of the full window of ``T = T_o + T_p`` frames (ANCHORS.md §0.2):
-``cond = to_dct(pad_last_frame(obs_flat, T), L)`` (B, L, D) and
+``cond = observation_dct(obs_flat, D_L)`` (B, L, D) and
 ``sample(cond, n) -> (B, N, L, D)``, the first L coefficients of N full-window predictions whose
 history is completed from the observation. ``predict`` is the convenience path from raw
 observations (B, T_o, J, 3) to future frames (B, N, T_p, J, 3).
@@ -13,8 +13,7 @@ import torch
 from torch import Tensor, nn
 
 from prediflow.models.predictors.diffusion import GaussianDiffusion
-from prediflow.ops.dct import dct_matrix
-from prediflow.ops.padding import pad_last_frame
+from prediflow.ops.dct import dct_matrix, observation_dct
 
 
 def n_params(module: nn.Module, trainable_only: bool = False) -> int:
@@ -68,8 +67,7 @@ class Predictor(nn.Module):
             raise ValueError(
                 f"expected (B, {self.t_obs}, {self.n_joints}, 3), got {tuple(human_obs.shape)}"
             )
-        padded = pad_last_frame(obs, self.n_frames)  # (B, T, D)
-        return self.dct_m.to(obs.dtype) @ padded  # (B, L, D)
+        return observation_dct(obs, self.dct_m)  # (B, L, D)
 
     def to_dct(self, x: Tensor) -> Tensor:
         """(..., T, D) frames -> (..., L, D) coefficients with the stored matrix."""
