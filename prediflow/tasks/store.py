@@ -155,9 +155,9 @@ def cached_stage(
 def stage_dirs(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> dict[str, Path]:
     """The training folders of an ``auto`` predictor and of its teacher, where they exist.
 
-    A cached predictor trained inside a run logs under
-    ``<cache>/predictors/.train-<key>/`` (:func:`obtain_predictor_from`); a distilled one's
-    teacher has its own key. Returns ``{"teacher": dir, "predictor": dir}`` for those present.
+    A cached predictor trained inside a run logs under ``<cache>/predictors/.train-<key>/``
+    (:func:`~prediflow.tasks.pretrain.obtain_predictor_from`); a distilled one's teacher has
+    its own key. Returns ``{"teacher": dir, "predictor": dir}`` for those present.
     """
     pcfg = plain(pcfg)
     found: dict[str, Path] = {}
