@@ -9,11 +9,17 @@ import math
 from pathlib import Path
 from typing import Any
 
+import lightning as L
+import torch
+from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import Callback
+from lightning.pytorch.callbacks import Callback, ProgressBar
 from omegaconf import DictConfig
 
+from prediflow.lit.csv_logger import ResumableCSVLogger
+from prediflow.lit.resume import resume_path
 from prediflow.models.build import plain
+from prediflow.report.summary import format_summary, run_files
 
 log = logging.getLogger(__name__)
 
@@ -61,8 +67,6 @@ def run_label(task_name: str, override_dirname: str | None) -> str:
 
 def hydra_override_dirname() -> str | None:
     """``hydra.job.override_dirname`` of the current Hydra run, ``None`` outside one."""
-    from hydra.core.hydra_config import HydraConfig
-
     if not HydraConfig.initialized():
         return None
     return HydraConfig.get().job.get("override_dirname")
@@ -70,8 +74,6 @@ def hydra_override_dirname() -> str | None:
 
 def config_choice(group: str) -> str | None:
     """The option chosen for a config group in the current Hydra run (``size`` -> ``paper``)."""
-    from hydra.core.hydra_config import HydraConfig
-
     if not HydraConfig.initialized():
         return None
     value = HydraConfig.get().runtime.choices.get(group)
@@ -80,8 +82,6 @@ def config_choice(group: str) -> str | None:
 
 def training_device(accelerator: str | None) -> str:
     """Where a trainer with this accelerator trains: ``cuda``, ``cpu``, ... (never raises)."""
-    import torch
-
     acc = str(accelerator or "auto").lower()
     if acc == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
@@ -113,8 +113,6 @@ def build_callbacks(cfg: DictConfig) -> list[Any]:
 
 def apply_threads(cfg: DictConfig) -> None:
     """Set torch's intra-op thread count from ``cfg.threads`` (``None``: leave torch's default)."""
-    import torch
-
     threads = cfg.get("threads")
     if threads is None:
         return
@@ -128,8 +126,6 @@ def auto_resume(cfg: DictConfig, ckpt_dir: Path, fingerprint: str, what: str = "
 
     ``what`` names the fit in the log line ("resuming <what> from <path>").
     """
-    from prediflow.lit.resume import resume_path
-
     if str(cfg.get("resume", "auto")) != "auto":
         return None
     path = resume_path(ckpt_dir, fingerprint)
@@ -144,8 +140,6 @@ def reseed(seed: int, dm: Any | None = None) -> None:
     Called at each point after which a run must not depend on what came before (e.g. whether
     its predictor was trained in this process or read from the cache).
     """
-    import lightning as L
-
     L.seed_everything(seed, workers=True, verbose=False)
     if dm is not None and hasattr(dm, "reseed"):
         dm.reseed()
@@ -195,10 +189,6 @@ def stage_logging(
         Without a progress bar among ``callbacks``: the run's ``callbacks.progress`` (a rich
         bar on a terminal, heartbeat lines otherwise).
     """
-    from lightning.pytorch.callbacks import ProgressBar
-
-    from prediflow.lit.csv_logger import ResumableCSVLogger
-
     callbacks = list(callbacks or [])
     progress = (cfg.get("callbacks") or {}).get("progress")
     has_bar = any(isinstance(c, ProgressBar) for c in callbacks)
@@ -266,8 +256,6 @@ def resolve_device(
         ValueError: for an unknown device string, a device that cannot run an evaluation
             (``meta``), or CUDA when it is not available.
     """
-    import torch
-
     name = "auto" if requested is None else str(requested)
     what = f"{key}={name}"
     if name == "auto":
@@ -298,8 +286,6 @@ def eval_device(cfg: DictConfig) -> Any:
 
 def report_results(metrics: dict[str, Any], out_dir: str | Path) -> str:
     """Log the end-of-run results table and the run's files; return the text."""
-    from prediflow.report.summary import format_summary, run_files
-
     files = run_files(out_dir)
     ckpt = (metrics.get("config") or {}).get("ckpt")
     if ckpt:  # evaluate.py: the model file it read lives elsewhere

@@ -44,6 +44,7 @@ from prediflow.data.datamodule import EVAL_SPLITS
 from prediflow.data.trial import Trial
 from prediflow.data.windows import WindowSpec
 from prediflow.modelfile import load_model_file
+from prediflow.models.registry import check_plain
 from prediflow.pipeline import load_pipeline
 from prediflow.report.wandb_run import log_run_results
 from prediflow.tasks.common import (
@@ -368,8 +369,6 @@ def overlay_plain(base: DictConfig, stored: Any, where: str = "data") -> None:
     (``_target_``, ``_args_``, ...) and :data:`_LOCAL_KEYS` are skipped, so nothing read from a
     model file can choose what is built.
     """
-    from prediflow.models.registry import check_plain
-
     if not isinstance(stored, dict):
         return
     for key, value in stored.items():
