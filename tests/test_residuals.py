@@ -91,3 +91,14 @@ def test_robot_conditioned_needs_a_refiner() -> None:
     assert not robot_conditioned({"robot_cond": True, "refiner": {"name": "none"}})
     assert not robot_conditioned({"robot_cond": False, "refiner": {"name": "flow"}})
     assert not robot_conditioned({"robot_cond": True})
+
+
+def test_the_pipeline_takes_robot_conditioning_from_the_refiner() -> None:
+    model = _pipeline()  # FlowRefiner built with robot_dim = 3K
+    assert model.needs_robot and model.n_keypoints == K
+    derived = PrediFlow(model.predictor, model.refiner, T_OBS, T_PRED, L)
+    assert derived.robot_cond and derived.n_keypoints == K
+    with pytest.raises(ValueError, match="robot_cond=False but the refiner was built"):
+        PrediFlow(model.predictor, model.refiner, T_OBS, T_PRED, L, robot_cond=False)
+    plain = FlowRefiner(L, 3 * J, None, **NET)
+    assert not PrediFlow(model.predictor, plain, T_OBS, T_PRED, L).needs_robot
