@@ -168,10 +168,10 @@ def test_stage_logging_adds_progress_and_own_logs_once(tmp_path) -> None:
 def test_evaluation_gets_a_heartbeat() -> None:
     import inspect
 
-    import prediflow.tasks.train as train
+    import prediflow.tasks.scoring as scoring
     from prediflow.evaluation import evaluate_split
 
-    hook = train._progress_hook("test")["on_batch"]
+    hook = scoring._progress_hook("test")["on_batch"]
     assert isinstance(hook, ProgressLog) and hook.stage == "eval test"
     assert "on_batch" in inspect.signature(evaluate_split).parameters
 
