@@ -44,6 +44,7 @@ from prediflow.data.datamodule import EVAL_SPLITS
 from prediflow.data.trial import Trial
 from prediflow.data.windows import WindowSpec
 from prediflow.modelfile import load_model_file
+from prediflow.models.build import robot_conditioned
 from prediflow.models.registry import check_plain
 from prediflow.pipeline import load_pipeline
 from prediflow.report.wandb_run import log_run_results
@@ -158,7 +159,7 @@ def eval_datamodule(
     dm = instantiate(data_cfg)
     dm.prepare_data()
     if other_data:  # before setup: its own checks would not name the model's side
-        uses_robot = bool(blob["config"].get("robot_cond")) and blob.get("refiner") is not None
+        uses_robot = robot_conditioned(blob["config"])
         data = trials_layout(
             dm.load_trials(), float(data_cfg.obs_seconds), float(data_cfg.pred_seconds), dm.n_dct
         )

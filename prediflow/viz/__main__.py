@@ -189,12 +189,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def model_name(cfg: dict, agg: str) -> str:
     """The report's row name of a model file's config (``SwiftDiff + PrediFlow``)."""
+    from prediflow.models.build import robot_conditioned
     from prediflow.report.runs import run_name
 
     refiner = str((cfg.get("refiner") or {}).get("name") or "none")
     summary = {
         "refiner": refiner,
-        "robot_cond": bool(cfg.get("robot_cond")) and refiner != "none",
+        "robot_cond": robot_conditioned(cfg),
         "predictor": (cfg.get("predictor") or {}).get("name", "predictor"),
         "agg": agg,
     }
