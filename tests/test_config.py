@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 from hydra.utils import instantiate
 
-from prediflow.tasks.build import build_refiner_net, check_run_config
+from prediflow.models.build import build_refiner_net
+from prediflow.tasks.common import check_run_config
 from tests.conftest import CONF, compose_cfg, tiny_overrides
 
 COMBOS = [(r, c) for r in ("flow", "det", "gcn") for c in (True, False)]
@@ -20,7 +21,7 @@ def test_every_experiment_composes_and_instantiates(task: str, experiment: str, 
     (and SwiftDiff's teacher) and, for train, its refiner, at size=tiny (sizes are their own
     group, so the experiment's recipe and data are kept)."""
     from prediflow.bench.latency import data_dims
-    from prediflow.tasks.build import build_predictor_net
+    from prediflow.models.build import build_predictor_net
 
     cfg = compose_cfg(task, [f"experiment={experiment}", f"paths.output_dir={tmp_path}"])
     assert cfg.data.n_dct == 20
@@ -43,7 +44,7 @@ def test_every_experiment_composes_and_instantiates(task: str, experiment: str, 
 
 @pytest.mark.parametrize("predictor", ["swiftdiff", "transfusion", "humanmac", "dlow"])
 def test_every_predictor_composes_and_builds(predictor: str, tmp_path) -> None:
-    from prediflow.tasks.build import build_predictor_net
+    from prediflow.models.build import build_predictor_net
 
     cfg = compose_cfg(
         "pretrain", [f"predictor={predictor}", "experiment=tiny", f"paths.output_dir={tmp_path}"]

@@ -227,7 +227,7 @@ def test_project_studies_compose_with_this_sweeper() -> None:
     from hydra.utils import instantiate
 
     from prediflow.bench.latency import data_dims
-    from prediflow.tasks.build import build_predictor_net, build_refiner_net
+    from prediflow.models.build import build_predictor_net, build_refiner_net
 
     assert type(instantiate(alpha.hydra.sweeper.sampler)).__name__ == "TPESampler"
 

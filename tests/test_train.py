@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from prediflow.lit.checkpoints import load_model_file
+from prediflow.modelfile import load_model_file
 from prediflow.pipeline import PrediFlow, StreamingPredictor
 from prediflow.report.schema import TOP_LEVEL_KEYS, read_metrics
 from tests.conftest import compose_cfg, tiny_overrides

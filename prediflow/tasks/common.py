@@ -2,16 +2,53 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
 import math
 from pathlib import Path
 from typing import Any
 
+import lightning as L
+import torch
+from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import Callback
+from lightning.pytorch.callbacks import Callback, ProgressBar
 from omegaconf import DictConfig
 
+from prediflow.lit.csv_logger import ResumableCSVLogger
+from prediflow.lit.resume import resume_path
+from prediflow.models.build import plain
+from prediflow.report.schema import write_metrics
+from prediflow.report.summary import format_summary, run_files
+
 log = logging.getLogger(__name__)
+
+REFINERS = ("flow", "meanflow", "energy", "det", "gcn", "none")
+
+
+def config_hash(obj: Any) -> str:
+    """Short stable hash of a (resolved) config fragment."""
+    return hashlib.sha1(json.dumps(plain(obj), sort_keys=True).encode()).hexdigest()[:10]
+
+
+def check_run_config(cfg: DictConfig) -> None:
+    """Fail early, naming the key, on configurations that cannot run."""
+    refiner = cfg.get("refiner")
+    name = None if refiner is None else refiner.get("name")
+    if name is not None and name not in REFINERS:
+        raise ValueError(f"refiner={name!r} is unknown; choose one of {REFINERS}")
+    ev = cfg.eval
+    for key in ("n", "m", "val_n", "val_m"):
+        if int(ev[key]) < 1:
+            raise ValueError(f"eval.{key} must be >= 1 (N and M count samples), got {ev[key]}")
+    if cfg.agg not in ("mean", "all"):
+        raise ValueError(f"agg must be 'mean' or 'all', got {cfg.agg!r}")
+    if cfg.robot_cond and name not in (None, "none") and cfg.data.get("n_keypoints") is None:
+        raise ValueError(
+            f"robot_cond=true but data={cfg.data.name} has no robot/partner stream "
+            "(data.n_keypoints is null); run with robot_cond=false"
+        )
 
 
 def run_label(task_name: str, override_dirname: str | None) -> str:
@@ -31,8 +68,6 @@ def run_label(task_name: str, override_dirname: str | None) -> str:
 
 def hydra_override_dirname() -> str | None:
     """``hydra.job.override_dirname`` of the current Hydra run, ``None`` outside one."""
-    from hydra.core.hydra_config import HydraConfig
-
     if not HydraConfig.initialized():
         return None
     return HydraConfig.get().job.get("override_dirname")
@@ -40,8 +75,6 @@ def hydra_override_dirname() -> str | None:
 
 def config_choice(group: str) -> str | None:
     """The option chosen for a config group in the current Hydra run (``size`` -> ``paper``)."""
-    from hydra.core.hydra_config import HydraConfig
-
     if not HydraConfig.initialized():
         return None
     value = HydraConfig.get().runtime.choices.get(group)
@@ -50,8 +83,6 @@ def config_choice(group: str) -> str | None:
 
 def training_device(accelerator: str | None) -> str:
     """Where a trainer with this accelerator trains: ``cuda``, ``cpu``, ... (never raises)."""
-    import torch
-
     acc = str(accelerator or "auto").lower()
     if acc == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
@@ -83,8 +114,6 @@ def build_callbacks(cfg: DictConfig) -> list[Any]:
 
 def apply_threads(cfg: DictConfig) -> None:
     """Set torch's intra-op thread count from ``cfg.threads`` (``None``: leave torch's default)."""
-    import torch
-
     threads = cfg.get("threads")
     if threads is None:
         return
@@ -98,8 +127,6 @@ def auto_resume(cfg: DictConfig, ckpt_dir: Path, fingerprint: str, what: str = "
 
     ``what`` names the fit in the log line ("resuming <what> from <path>").
     """
-    from prediflow.lit.resume import resume_path
-
     if str(cfg.get("resume", "auto")) != "auto":
         return None
     path = resume_path(ckpt_dir, fingerprint)
@@ -114,8 +141,6 @@ def reseed(seed: int, dm: Any | None = None) -> None:
     Called at each point after which a run must not depend on what came before (e.g. whether
     its predictor was trained in this process or read from the cache).
     """
-    import lightning as L
-
     L.seed_everything(seed, workers=True, verbose=False)
     if dm is not None and hasattr(dm, "reseed"):
         dm.reseed()
@@ -165,10 +190,6 @@ def stage_logging(
         Without a progress bar among ``callbacks``: the run's ``callbacks.progress`` (a rich
         bar on a terminal, heartbeat lines otherwise).
     """
-    from lightning.pytorch.callbacks import ProgressBar
-
-    from prediflow.lit.csv_logger import ResumableCSVLogger
-
     callbacks = list(callbacks or [])
     progress = (cfg.get("callbacks") or {}).get("progress")
     has_bar = any(isinstance(c, ProgressBar) for c in callbacks)
@@ -236,8 +257,6 @@ def resolve_device(
         ValueError: for an unknown device string, a device that cannot run an evaluation
             (``meta``), or CUDA when it is not available.
     """
-    import torch
-
     name = "auto" if requested is None else str(requested)
     what = f"{key}={name}"
     if name == "auto":
@@ -268,8 +287,6 @@ def eval_device(cfg: DictConfig) -> Any:
 
 def report_results(metrics: dict[str, Any], out_dir: str | Path) -> str:
     """Log the end-of-run results table and the run's files; return the text."""
-    from prediflow.report.summary import format_summary, run_files
-
     files = run_files(out_dir)
     ckpt = (metrics.get("config") or {}).get("ckpt")
     if ckpt:  # evaluate.py: the model file it read lives elsewhere
@@ -281,6 +298,12 @@ def report_results(metrics: dict[str, Any], out_dir: str | Path) -> str:
 
 def write_json(path: str | Path, obj: dict[str, Any]) -> Path:
     """Write a run's ``metrics.json`` (:func:`prediflow.report.schema.write_metrics`)."""
-    from prediflow.report.schema import write_metrics
-
     return write_metrics(path, obj)
+
+
+def setup_data(cfg: DictConfig) -> Any:
+    """Instantiate and set up the datamodule of ``cfg.data``."""
+    dm = instantiate(cfg.data)
+    dm.prepare_data()
+    dm.setup()
+    return dm

@@ -43,7 +43,10 @@ from prediflow.data.catalog import compose_data_cfg, known_datasets
 from prediflow.data.datamodule import EVAL_SPLITS
 from prediflow.data.trial import Trial
 from prediflow.data.windows import WindowSpec
-from prediflow.lit.checkpoints import load_model_file, load_pipeline
+from prediflow.modelfile import load_model_file
+from prediflow.models.build import robot_conditioned
+from prediflow.models.registry import check_plain
+from prediflow.pipeline import load_pipeline
 from prediflow.report.wandb_run import log_run_results
 from prediflow.tasks.common import (
     apply_threads,
@@ -52,6 +55,7 @@ from prediflow.tasks.common import (
     resolve_device,
     write_json,
 )
+from prediflow.tasks.scoring import evaluate_model, run_summary
 
 log = logging.getLogger(__name__)
 
@@ -71,8 +75,6 @@ LAYOUT_FACTS = {
 
 def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """Evaluate ``cfg.ckpt``; return ``(metrics, objects)``."""
-    from prediflow.tasks.train import evaluate_model, run_summary
-
     apply_threads(cfg)
     L.seed_everything(int(cfg.seed), workers=True)
     start = time.perf_counter()
@@ -157,7 +159,7 @@ def eval_datamodule(
     dm = instantiate(data_cfg)
     dm.prepare_data()
     if other_data:  # before setup: its own checks would not name the model's side
-        uses_robot = bool(blob["config"].get("robot_cond")) and blob.get("refiner") is not None
+        uses_robot = robot_conditioned(blob["config"])
         data = trials_layout(
             dm.load_trials(), float(data_cfg.obs_seconds), float(data_cfg.pred_seconds), dm.n_dct
         )
@@ -368,8 +370,6 @@ def overlay_plain(base: DictConfig, stored: Any, where: str = "data") -> None:
     (``_target_``, ``_args_``, ...) and :data:`_LOCAL_KEYS` are skipped, so nothing read from a
     model file can choose what is built.
     """
-    from prediflow.models.registry import check_plain
-
     if not isinstance(stored, dict):
         return
     for key, value in stored.items():
