@@ -77,3 +77,16 @@ def test_evaluate_refuses_a_bad_device_before_loading(model_file, tmp_path, devi
     with pytest.raises(ValueError, match=f"^device={device}: "):
         run_evaluate(model_file, tmp_path, tmp_path / "unused-cache", device)
     assert not (tmp_path / "unused-cache").exists()  # failed before building any data
+
+
+def test_evaluate_refuses_a_predictor_file_by_name(model_file, tmp_path) -> None:
+    """A predictor.pt (pretrain.py's) given to evaluate.py: a clear error, not a missing key."""
+    from prediflow.modelfile import load_model_file
+
+    blob = load_model_file(model_file)
+    predictor_file = tmp_path / "predictor.pt"
+    torch.save({**blob, "kind": "predictor", "refiner": None}, predictor_file)
+    assert load_model_file(predictor_file)["kind"] == "predictor"
+    with pytest.raises(ValueError, match="is a predictor model file.*pretrain.py mode=eval"):
+        run_evaluate(predictor_file, tmp_path, tmp_path / "unused-cache", "cpu")
+    assert not (tmp_path / "unused-cache").exists()

@@ -82,6 +82,12 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     device = resolve_device(cfg.get("device", "auto"), key="device")
     splits = check_splits(cfg.splits)
     blob = load_model_file(cfg.ckpt)
+    if blob["kind"] != "pipeline":
+        raise ValueError(
+            f"ckpt={cfg.ckpt} is a {blob['kind']} model file; evaluate.py evaluates a trained "
+            "pipeline (<run>/checkpoints/prediflow.pt from train.py). Evaluate a predictor with "
+            f"python pretrain.py mode=eval predictor.ckpt={cfg.ckpt}"
+        )
     run_cfg = OmegaConf.create(blob["config"])
     run_cfg.eval.device = str(device)
     for key in ("n", "m"):
