@@ -1,0 +1,91 @@
+"""The diagnostics scripts run and print what their docstrings promise."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import compose_cfg, tiny_overrides
+
+ROOT = Path(__file__).resolve().parents[1]
+# Each runs a script in a fresh interpreter at the CPU shapes (bench) or trains two predictors
+# first: minutes on 2 shared cores, so `make test-all` only.
+pytestmark = pytest.mark.slow
+
+
+def _script(name: str, *args: str, cache: Path | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
+    if cache is not None:
+        env["PREDIFLOW_CACHE"] = str(cache)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / name), *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_bench_train_measures_every_refiner_variant(tmp_path) -> None:
+    out = tmp_path / "bench.json"
+    args = ("--models", "refiner", "--steps", "1", "--rounds", "1", "--threads", "1")
+    proc = _script("bench_train.py", *args, "--json", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "machine:" in proc.stdout and "load average:" in proc.stdout
+    rates = json.loads(out.read_text())["refiner@1"]
+    assert {"base", "foreach", "no_coarse"} <= set(rates)
+    assert all(math.isfinite(r) and r > 0 for r in rates.values())
+
+
+@pytest.fixture(scope="module")
+def predictor_files(tmp_path_factory: pytest.TempPathFactory, cache_dir: Path) -> dict[str, Path]:
+    """A tiny TransFusion and a tiny DLow model file (pretrain.py, one step each)."""
+    from prediflow.tasks.pretrain import run
+
+    files = {}
+    for name in ("transfusion", "dlow"):
+        tmp = tmp_path_factory.mktemp(name)
+        overrides = [*tiny_overrides(tmp, cache_dir), f"predictor={name}"]
+        run(compose_cfg("pretrain", [*overrides, "+trainer.fast_dev_run=true"]))
+        files[name] = tmp / "checkpoints" / "predictor.pt"
+    return files
+
+
+def test_diffusion_x0_error_prints_every_noise_level(predictor_files, cache_dir) -> None:
+    path = predictor_files["transfusion"]
+    proc = _script(
+        "diffusion_x0_error.py",
+        str(path),
+        "--data",
+        "hrc_sim_tiny",
+        "--windows",
+        "8",
+        cache=cache_dir,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert "TransFusion" in lines[0] and "8 hrc_sim_tiny val windows" in lines[0]
+    hold, zero = (float(x) for x in lines[1].split()[3::2])
+    assert hold >= 0 and zero > 0
+    rows = [line.split() for line in lines[3:]]
+    assert [int(r[0]) for r in rows] == [50, 200, 500, 800, 900, 951, 981, 991]
+    assert all(len(r) == 5 and all(math.isfinite(float(x)) for x in r[2:]) for r in rows)
+
+
+def test_diffusion_x0_error_refuses_a_non_diffusion_predictor(predictor_files, cache_dir) -> None:
+    proc = _script(
+        "diffusion_x0_error.py",
+        str(predictor_files["dlow"]),
+        "--data",
+        "hrc_sim_tiny",
+        cache=cache_dir,
+    )
+    assert proc.returncode != 0
+    assert "not a diffusion predictor" in proc.stderr
