@@ -29,12 +29,14 @@ run: $(STAMP)
 
 # The fast suite (what CI runs, .ci/run): every test not marked slow or gpu. It fails when it
 # takes longer than PREDIFLOW_FAST_SUITE_BUDGET_S seconds (default 600; tests/conftest.py).
+# One torch thread per test process unless OMP_NUM_THREADS says otherwise: the test models are
+# tiny, and several tests start subprocesses, so two threads each only oversubscribe 2 cores.
 test: $(STAMP)
-	WANDB_MODE=offline $(BIN)/python -m pytest -m "not slow and not gpu" -q
+	WANDB_MODE=offline OMP_NUM_THREADS=$${OMP_NUM_THREADS:-1} $(BIN)/python -m pytest -m "not slow and not gpu" -q
 
 # Every test that needs no GPU: the fast suite plus the slow end-to-end and training-length ones.
 test-all: $(STAMP)
-	WANDB_MODE=offline $(BIN)/python -m pytest -m "not gpu" -q
+	WANDB_MODE=offline OMP_NUM_THREADS=$${OMP_NUM_THREADS:-1} $(BIN)/python -m pytest -m "not gpu" -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check prediflow hydra_plugins tests && $(BIN)/ruff format --check prediflow hydra_plugins tests
