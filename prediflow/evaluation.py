@@ -39,6 +39,7 @@ from typing import Any
 import torch
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from prediflow.data.multimodal import gather_multimodal_gt
 from prediflow.knn import KNNReference, knn_samples
 from prediflow.metrics.accumulator import MotionMetrics
 from prediflow.metrics.timing import time_inference
@@ -195,7 +196,7 @@ def evaluate_split(
             )
             J = human.shape[2]
             gt = human[:, t_obs:]  # (B, T_p, J, 3)
-            mm_gt = [futures[torch.as_tensor(mm_index[i])].to(device) for i in idx]
+            mm_gt = [g.to(device) for g in gather_multimodal_gt(mm_index, futures, idx)]
             rob_fut = robot[:, t_obs:] if use_robot else None
             grp = None if groups is None else [groups[i] for i in idx]
             # Only the observed frames condition the model (it reads the most recent T_o).

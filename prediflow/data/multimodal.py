@@ -151,7 +151,7 @@ def gather_multimodal_gt(
 
     Returns:
         One (G_b, T_p, J, 3) tensor per requested window, on ``futures``' device and dtype,
-        ready for ``evaluate_samples(..., mm_gt=...)``.
+        ready for ``MotionMetrics.update(..., mm_gt=...)`` (prediflow.evaluation uses it).
 
     Raises:
         ValueError: if ``futures`` is not (W, T_p, J, 3) with W = ``len(index)``.
