@@ -10,7 +10,7 @@ import torch
 from prediflow.modelfile import load_model_file
 from prediflow.pipeline import Deployment, StreamingPredictor, load_pipeline
 from tests.conftest import compose_cfg, tiny_overrides
-from tests.test_first_hour_deploy import write_tiny_model
+from tests.helpers import write_tiny_model
 
 
 def test_deployment_validates_and_resolves() -> None:

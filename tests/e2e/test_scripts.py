@@ -13,7 +13,7 @@ import pytest
 
 from tests.conftest import compose_cfg, tiny_overrides
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # Each runs a script in a fresh interpreter at the CPU shapes (bench) or trains two predictors
 # first: minutes on 2 shared cores, so `make test-all` only.
 pytestmark = pytest.mark.slow

@@ -137,7 +137,7 @@ def dm(tmp_path_factory: pytest.TempPathFactory, cache_dir):  # noqa: ANN001, AN
 
 
 def test_every_evaluation_entry_has_mpjpe_next_to_ade(dm) -> None:  # noqa: ANN001
-    from tests.test_eval_speed import tiny_model
+    from tests.helpers import tiny_model
 
     model = tiny_model(dm, "det")
     out = evaluation.evaluate_split(

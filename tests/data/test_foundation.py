@@ -1,4 +1,4 @@
-"""DCT, padding, windows, the Trial format and the catalog cache."""
+"""Windows, the Trial format and the catalog cache."""
 
 from __future__ import annotations
 
@@ -7,14 +7,10 @@ import zlib
 
 import numpy as np
 import pytest
-import scipy.fft
-import torch
 
 from prediflow.data.catalog import load_source, source_key
 from prediflow.data.trial import Skeleton, Trial, load_trial_dir, save_trial_dir
 from prediflow.data.windows import WindowSpec, fixed_windows, random_windows, window_starts
-from prediflow.ops.dct import dct_matrix, from_dct, to_dct
-from prediflow.ops.padding import pad_last_frame
 
 SKEL = Skeleton("stick", ("root", "a", "b"), (-1, 0, 1))
 
@@ -37,46 +33,6 @@ def make_trial(T: int, tid: str = "t0", split: str = "train", robot: bool = True
 def toy_source(n: int = 3, T: int = 200) -> list[Trial]:
     """A source callable for the catalog tests (importable by Hydra's ``_target_``)."""
     return [make_trial(T, f"t{i}", ("train", "val", "test")[i % 3]) for i in range(n)]
-
-
-# ---------------------------------------------------------------------------------- DCT
-def test_dct_orthonormal_and_matches_scipy() -> None:
-    D = dct_matrix(150, dtype=torch.float64)
-    assert torch.allclose(D @ D.T, torch.eye(150, dtype=torch.float64), atol=1e-12)
-    x = np.random.default_rng(0).normal(size=(150, 7))
-    ours = to_dct(torch.from_numpy(x), 150).numpy()
-    assert np.allclose(ours, scipy.fft.dct(x, type=2, norm="ortho", axis=0), atol=1e-10)
-
-
-def test_dct_round_trip_and_low_pass() -> None:
-    x = torch.randn(2, 150, 5, dtype=torch.float64)
-    assert torch.allclose(from_dct(to_dct(x), 150), x, atol=1e-10)
-    # A signal made of the first 20 cosines is reproduced exactly by 20 coefficients ...
-    coeffs = torch.zeros(150, 3, dtype=torch.float64)
-    coeffs[:20] = torch.randn(20, 3, dtype=torch.float64)
-    smooth = from_dct(coeffs, 150)
-    assert torch.allclose(from_dct(to_dct(smooth, 20), 150), smooth, atol=1e-10)
-    # ... while a component at coefficient 40 is removed entirely (low-pass).
-    high = dct_matrix(150, dtype=torch.float64)[40][:, None]  # (150, 1)
-    assert torch.allclose(to_dct(high, 20), torch.zeros(20, 1, dtype=torch.float64), atol=1e-12)
-
-
-def test_dct_bad_args() -> None:
-    with pytest.raises(ValueError, match="n_coeffs"):
-        dct_matrix(10, 11)
-    with pytest.raises(ValueError, match=r"\(\.\.\., T, D\)"):
-        to_dct(torch.zeros(5))
-
-
-def test_pad_last_frame_repeats_and_does_not_modify() -> None:
-    obs = torch.arange(12.0).reshape(1, 4, 3)
-    before = obs.clone()
-    out = pad_last_frame(obs, 7)
-    assert out.shape == (1, 7, 3)
-    assert torch.equal(out[:, :4], obs) and torch.equal(out[0, 4:], obs[0, 3].expand(3, 3))
-    assert torch.equal(obs, before)
-    with pytest.raises(ValueError):
-        pad_last_frame(obs, 3)
 
 
 # ---------------------------------------------------------------------------------- windows
@@ -142,7 +98,7 @@ def test_trial_dir_errors(tmp_path) -> None:
 
 
 def test_catalog_caches_by_source_config(tmp_path) -> None:
-    src = {"_target_": "tests.test_foundation.toy_source", "n": 3, "T": 180}
+    src = {"_target_": "tests.data.test_foundation.toy_source", "n": 3, "T": 180}
     first = load_source(src, tmp_path, "toy")
     folder = tmp_path / f"toy-{source_key(src)}"
     assert (folder / "manifest.json").is_file()

@@ -26,6 +26,7 @@ from prediflow.report import (
     to_markdown,
 )
 from prediflow.report.tables import table_aggregation, table_improvement
+from tests.helpers import CFG, bmw, write_run
 
 # The paper's Table I numbers: SwiftDiff (predictor) and PrediFlow (flow + robot + mean).
 SWIFTDIFF = (
@@ -47,56 +48,6 @@ PAPER_IMPROVEMENT = (
     (-0.877, 7.143, 22.300),
     (-6.667, 7.759, 27.429),
 )
-CFG = {
-    "refiner": "flow",
-    "robot_cond": True,
-    "agg": "mean",
-    "predictor": "swiftdiff",
-    "seed": 0,
-    "n": 50,
-    "m": 10,
-    "n_steps": 1,
-}
-
-
-def bmw(values: tuple, **extra: float) -> dict[str, float]:
-    """Metrics dict from ((ade B,M,W), (fde ...), (mmade ...), (mmfde ...))."""
-    out = {}
-    for metric, triple in zip(("ade", "fde", "mmade", "mmfde"), values, strict=True):
-        for part, v in zip(("best", "median", "worst"), triple, strict=True):
-            out[f"{metric}_{part}"] = v
-    out.update(extra)
-    return out
-
-
-def write_run(
-    root: Path,
-    name: str,
-    config: dict,
-    test: dict,
-    baselines: dict | None = None,
-    timing: dict | None = None,
-) -> Path:
-    d = root / name
-    d.mkdir(parents=True)
-    timing = timing or {
-        "predictor_s": 0.006,
-        "refiner_s": 0.006,
-        "total_s": 0.012,
-        "device": "cpu",
-    }
-    (d / "metrics.json").write_text(
-        json.dumps(
-            {
-                "val": test,
-                "test": test,
-                "baselines": baselines or {},
-                "timing": timing,
-                "config": config,
-            }
-        )
-    )
-    return d
 
 
 @pytest.fixture

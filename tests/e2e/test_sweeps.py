@@ -9,7 +9,7 @@ from omegaconf import OmegaConf
 
 from tests.conftest import compose_cfg
 
-SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
+SWEEPS = Path(__file__).resolve().parents[2] / "sweeps"
 
 #: (group, name) -> (script config, overrides the script needs, swept keys).
 RUNS: dict[tuple[str, str], tuple[str, list[str], set[str]]] = {

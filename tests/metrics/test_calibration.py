@@ -17,7 +17,7 @@ from prediflow.metrics.calibration import (
 )
 from prediflow.report import build_tables, group_runs, load_runs, to_markdown
 from prediflow.report.breakdowns import rank_tv, table_calibration
-from tests.test_report import CFG, bmw, write_run
+from tests.helpers import CFG, bmw, write_run
 
 F64 = torch.float64
 

@@ -102,7 +102,7 @@ def test_report_links_the_pictures(run_dir: Path, cache_dir: Path, tmp_path) -> 
 
 
 def test_report_without_pictures_has_no_section(tmp_path) -> None:
-    from tests.test_report import CFG, bmw, write_run
+    from tests.helpers import CFG, bmw, write_run
 
     write_run(tmp_path, "flow", CFG, bmw(((0.2,) * 3,) * 4))
     assert report_main([str(tmp_path), "--format", "md", "--no-plot"]) == 0

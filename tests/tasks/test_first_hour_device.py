@@ -9,7 +9,7 @@ import torch
 
 from prediflow.tasks.common import eval_device, resolve_device
 from tests.conftest import compose_cfg, tiny_overrides
-from tests.test_first_hour_deploy import write_tiny_model
+from tests.helpers import write_tiny_model
 
 NO_CUDA = pytest.mark.skipif(torch.cuda.is_available(), reason="checks the CPU-only refusal")
 

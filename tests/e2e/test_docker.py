@@ -22,7 +22,7 @@ try:
 except ImportError:  # Python 3.10
     tomllib = pytest.importorskip("tomli")
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOCKERFILE = ROOT / "Dockerfile"
 # pytorch/pytorch:<torch>-cuda<cuda>-cudnn<cudnn>-<runtime|devel>
 BASE = re.compile(

@@ -47,7 +47,7 @@ from prediflow.lit.distributed import (
 from prediflow.report.schema import read_metrics
 from tests.conftest import compose_cfg, tiny_overrides
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CPU_DDP = ["trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2"]
 REL_TOL = 0.02
 KEYS = ("ade_best", "ade_median", "ade_worst", "fde_best", "fde_median", "fde_worst", "apd")

@@ -10,32 +10,12 @@ from types import ModuleType
 import numpy as np
 import pytest
 import torch
-from omegaconf import DictConfig
 
 import prediflow.pipeline as pipeline_module
 from prediflow.pipeline import PrediFlow, StreamingPredictor, load_pipeline
-from tests.conftest import compose_cfg, tiny_overrides
+from tests.helpers import write_tiny_model
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def write_tiny_model(
-    path: Path, out_dir: Path, cache_dir: Path, cfg: DictConfig | None = None
-) -> Path:
-    """An untrained tiny pipeline model file on hrc_sim_tiny (robot-conditioned flow refiner);
-    ``cfg``: the composed run config to store (default: the tiny one)."""
-    from prediflow.modelfile import save_model_file
-    from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of, plain
-    from prediflow.tasks.common import setup_data
-
-    if cfg is None:
-        cfg = compose_cfg("train", tiny_overrides(out_dir, cache_dir))
-    dm = setup_data(cfg)
-    dims = dims_of(dm)
-    refiner = build_refiner_net(cfg.refiner, dims, True)
-    refiner.set_alpha(1.0)
-    predictor = build_predictor_net(cfg.predictor, dims)
-    return save_model_file(path, "pipeline", plain(cfg), dm.signature(), dims, predictor, refiner)
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ A change to any resolved value of ``python train.py experiment=X --cfg job --res
 ``pretrain.py``) fails here with a diff. When the change is meant, regenerate the files and
 review the diff in git:
 
-    PREDIFLOW_UPDATE_GOLDEN=1 .venv/bin/python -m pytest -q tests/test_golden_config.py
+    PREDIFLOW_UPDATE_GOLDEN=1 .venv/bin/python -m pytest -q tests/e2e/test_golden_config.py
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def golden_diff(want: str, got: str, name: str) -> str:
     lines = difflib.unified_diff(
         want.splitlines(keepends=True),
         got.splitlines(keepends=True),
-        fromfile=f"tests/golden/{name} (golden)",
+        fromfile=f"tests/e2e/golden/{name} (golden)",
         tofile=f"{name} (composed now)",
     )
     return "".join(lines)
@@ -62,7 +62,8 @@ def test_resolved_job_config_matches_its_golden_file(
     diff = golden_diff(path.read_text(), got, name)
     if diff:
         pytest.fail(
-            f"{task}.py experiment={experiment} resolves differently from tests/golden/{name}.\n"
+            f"{task}.py experiment={experiment} resolves differently from "
+            f"tests/e2e/golden/{name}.\n"
             f"If the change is meant, regenerate with {UPDATE_ENV}=1 (module docstring).\n{diff}",
             pytrace=False,
         )
@@ -70,5 +71,5 @@ def test_resolved_job_config_matches_its_golden_file(
 
 def test_golden_diff_is_readable() -> None:
     diff = golden_diff("a: 1\nb: 2\n", "a: 1\nb: 3\n", "x.yaml")
-    assert "-b: 2" in diff and "+b: 3" in diff and "tests/golden/x.yaml" in diff
+    assert "-b: 2" in diff and "+b: 3" in diff and "tests/e2e/golden/x.yaml" in diff
     assert golden_diff("a: 1\n", "a: 1\n", "x.yaml") == ""

@@ -31,7 +31,7 @@ from prediflow.data.describe import check_lines, render, trajectory_line
 from prediflow.data.trial import Skeleton, Trial
 from tests.conftest import compose_cfg
 
-SHARED_HANDOVER = Path(__file__).parents[1].parent / "shared" / "data" / "dynamic_handover_h2h"
+SHARED_HANDOVER = Path(__file__).parents[2].parent / "shared" / "data" / "dynamic_handover_h2h"
 HANDOVER = Path(os.environ.get("PREDIFLOW_HANDOVER", SHARED_HANDOVER))
 
 

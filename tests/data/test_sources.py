@@ -27,7 +27,7 @@ from prediflow.data.readers.kth import read_kth
 from prediflow.data.readers.npz import read_npz
 from prediflow.data.trial import Skeleton, Trial, save_trial_dir
 
-SHARED = Path(__file__).parents[1].parent / "shared" / "data"
+SHARED = Path(__file__).parents[2].parent / "shared" / "data"
 CMU = SHARED / "cmu_mocap_131_bvh"
 HANDOVER = SHARED / "dynamic_handover_h2h"
 KTH = SHARED / "kth_h2h_handover_sample"

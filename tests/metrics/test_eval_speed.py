@@ -11,6 +11,7 @@ from prediflow.metrics.accumulator import MotionMetrics
 from prediflow.metrics.calibration import energy_score
 from prediflow.metrics.displacement import all_finite, per_window_metrics
 from prediflow.metrics.diversity import apd
+from tests.helpers import tiny_model
 
 
 def old_apd(pred: torch.Tensor) -> torch.Tensor:
@@ -77,21 +78,6 @@ def test_motion_metrics_apd_and_energy_equal_the_old_kernels() -> None:
     torch.testing.assert_close(out["apd"], old.double().mean(), rtol=1e-6, atol=0)
     es_old = energy_score(pred, gt, pair_mean=old).double().mean()
     torch.testing.assert_close(out["energy_score"], es_old, rtol=1e-6, atol=1e-7)
-
-
-def tiny_model(dm, refiner: str):  # noqa: ANN001, ANN201
-    from prediflow.models.predictors import SwiftDiff
-    from prediflow.models.predictors.base import FrozenPredictor
-    from prediflow.models.refiners import DeterministicRefiner, FlowRefiner
-    from prediflow.pipeline import PrediFlow
-
-    t_obs, t_pred, L, D = dm.spec.t_obs, dm.spec.t_pred, dm.n_dct, 3 * dm.n_joints
-    torch.manual_seed(0)
-    predictor = SwiftDiff(t_obs, t_pred, dm.n_joints, L, 0.1, latent=16, depth=1)
-    net = {"latent": 16, "depth": 1, "n_heads": 2, "ff_dim": 16, "dropout": 0.0}
-    ref = (FlowRefiner if refiner == "flow" else DeterministicRefiner)(L, D, None, **net)
-    ref.set_alpha(10.0)
-    return PrediFlow(FrozenPredictor(predictor), ref, t_obs, t_pred, L, False)
 
 
 @pytest.fixture(scope="module")

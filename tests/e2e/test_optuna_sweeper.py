@@ -33,7 +33,7 @@ from hydra_plugins.prediflow_optuna_sweeper._study import (
 from tests.conftest import compose_cfg
 
 optuna.logging.set_verbosity(optuna.logging.ERROR)
-CONF = Path(__file__).resolve().parents[1] / "conf"
+CONF = Path(__file__).resolve().parents[2] / "conf"
 
 APP = """
 import math, time
