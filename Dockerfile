@@ -9,7 +9,7 @@
 # offline unless WANDB_API_KEY is passed and logger.wandb.offline=false is set.
 #
 # torch and CUDA come from the base image, pinned by its tag. TORCH_VERSION and CUDA_VERSION
-# name the same versions (tests/test_docker.py checks that the tag, these two and pyproject's
+# name the same versions (tests/e2e/test_docker.py checks that the tag, these two and pyproject's
 # torch range agree). pip installs the project with torch constrained to TORCH_VERSION, so it
 # fails instead of replacing the image's CUDA build, and the last step of that RUN checks the
 # installed torch: the base image's version, a CUDA build of CUDA_VERSION, inside pyproject's range.

@@ -4,7 +4,7 @@ defaults:
   - _self_
 name: hrc_sim_tiny
 source:
-  # Large enough for the interaction probe's overall margin (tests/test_sim.py).
+  # Large enough for the interaction probe's overall margin (tests/data/test_sim.py).
   n_trials: 10
   trial_seconds: 60.0
   split: [8, 1, 1]

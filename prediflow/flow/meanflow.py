@@ -22,7 +22,7 @@ pair. At ``r = t`` the target is ``v`` itself: plain flow matching of the instan
 
 Why one step keeps the spread: plain flow matching's one Euler step returns
 ``z_0 + v(z_0, 0) = E[x_1]`` (``docs/method.md``), while ``z_0 + u(z_0, 1, 0)`` is the end point of
-the ODE trajectory through ``z_0``, a sample of the data distribution (tests/test_meanflow.py
+the ODE trajectory through ``z_0``, a sample of the data distribution (tests/flow/test_meanflow.py
 checks both on a Gaussian-to-Gaussian flow where ``u`` is known in closed form).
 """
 

@@ -39,7 +39,7 @@ class FlowRefiner(Refiner):
       (:meth:`InteractionSETransformerNet.shared_inputs`) and broadcasts them to its M rows.
       ``share_conditions = False`` (an attribute, not a config key) recomputes them for each of
       the B N M rows, the original path, kept for parity tests and benchmarks; both agree to
-      float32 rounding (``tests/test_fast_inference.py``). Training is unchanged.
+      float32 rounding (``tests/models/test_fast_inference.py``). Training is unchanged.
 
     At initialisation the output head is zero, so ``u = 0``, ``Y_1 = Y_0`` for any solver and the
     residuals are ``Y_0 / alpha`` (pure scaled noise).
