@@ -5,6 +5,9 @@
 * :data:`CFG`, :func:`bmw`, :func:`write_run`: hand-written ``metrics.json`` run folders (report,
   calibration and viz tests).
 * :func:`tiny_model`: a tiny in-memory pipeline on a datamodule (evaluation tests).
+* :func:`two_point_residuals`, :func:`train_on_two_point_residuals`: a residual law with a
+  known spread, and a refiner trained on it (the one-step spread tests of the stochastic
+  refiners).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
+from prediflow.flow import estimate_alpha
 from tests.conftest import compose_cfg, tiny_overrides
 
 
@@ -106,3 +110,46 @@ def tiny_model(dm, refiner: str):  # noqa: ANN001, ANN201
     ref = (FlowRefiner if refiner == "flow" else DeterministicRefiner)(L, D, None, **net)
     ref.set_alpha(10.0)
     return PrediFlow(FrozenPredictor(predictor), ref, t_obs, t_pred, L, False)
+
+
+# ------------------------------------------------------------------ two-point residual law
+def two_point_residuals(
+    batch: int, g: torch.Generator, scale: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(y, y_init, cond_h)``, each (B, L, D) with (L, D) = ``scale.shape``: the residual
+    ``y - y_init`` is ``+-scale`` with the sign drawn per window (std = ``scale``), independent
+    of the inputs."""
+    shape = (batch, *scale.shape)
+    y_init, cond_h = torch.randn(shape, generator=g), torch.randn(shape, generator=g)
+    sign = torch.where(torch.rand(batch, 1, 1, generator=g) < 0.5, -1.0, 1.0)
+    return y_init + scale * sign, y_init, cond_h
+
+
+def train_on_two_point_residuals(
+    ref: torch.nn.Module, steps: int, n_coeffs: int, dim: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Train ``ref`` (Adam, lr 2e-3, batches of 128) on a two-point residual of std 0.1 on the
+    first 2 coefficients x 3 coordinates (0 elsewhere); α fitted on 2048 windows first.
+
+    Returns:
+        ``(residuals, active)``: 32 scaled residuals of each of 64 new windows
+        (64, 32, L, D), and the (L, D) mask of the coordinates whose residual is not 0.
+    """
+    g = torch.Generator().manual_seed(1)
+    scale = torch.zeros(n_coeffs, dim)
+    scale[:2, :3] = 0.1
+    y, y_init, _ = two_point_residuals(2048, g, scale)
+    ref.set_alpha(estimate_alpha(y - y_init))
+    opt = torch.optim.Adam(ref.parameters(), 2e-3)
+    for _ in range(steps):
+        y, y_init, cond_h = two_point_residuals(128, g, scale)
+        loss = ref.loss(y, y_init, cond_h)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    ref.eval()
+    _, y_init, cond_h = two_point_residuals(64, g, scale)
+    res = ref.refine_residuals(
+        y_init[:, None], cond_h, None, m=32, generator=torch.Generator().manual_seed(0)
+    )
+    return res[:, 0] * ref.alpha, scale > 0  # (64, 32, L, D) scaled residuals

@@ -15,7 +15,7 @@ import pytest
 import torch
 from torch import Tensor, nn
 
-from prediflow.flow import estimate_alpha, sample_path
+from prediflow.flow import sample_path
 from prediflow.flow.meanflow import (
     adaptive_loss,
     mean_flow_sample,
@@ -25,6 +25,7 @@ from prediflow.flow.meanflow import (
 )
 from prediflow.models.refiners import FlowRefiner, MeanFlowRefiner
 from tests.conftest import compose_cfg, tiny_overrides
+from tests.helpers import train_on_two_point_residuals
 
 F64 = torch.float64
 MU, SIGMA = 1.5, 0.4
@@ -244,47 +245,22 @@ def test_split_loss_equals_the_full_batch_jvp_loss() -> None:
     torch.testing.assert_close(loss, adaptive_loss(u - target, 1.0, 1e-3), rtol=1e-5, atol=0)
 
 
-def _residual_batch(B: int, g: torch.Generator, scale: Tensor):
-    """Residual = +-scale, the sign drawn per window: a two-point law on 6 of the 24 coords."""
-    y_init, cond_h = torch.randn(B, L, D, generator=g), torch.randn(B, L, D, generator=g)
-    sign = torch.where(torch.rand(B, 1, 1, generator=g) < 0.5, -1.0, 1.0)
-    return y_init + scale * sign, y_init, cond_h
-
-
-def _train_refiner(ref: nn.Module, steps: int) -> Tensor:
-    """Train on the two-point residual; return the scaled residuals (64, M=32, L, D)."""
-    g = torch.Generator().manual_seed(1)
-    scale = torch.zeros(L, D)
-    scale[:2, :3] = 0.1
-    y, y_init, _ = _residual_batch(2048, g, scale)
-    ref.set_alpha(estimate_alpha(y - y_init))
-    opt = torch.optim.Adam(ref.parameters(), 2e-3)
-    for _ in range(steps):
-        y, y_init, cond_h = _residual_batch(128, g, scale)
-        loss = ref.loss(y, y_init, cond_h)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    ref.eval()
-    _, y_init, cond_h = _residual_batch(64, g, scale)
-    res = ref.refine_residuals(
-        y_init[:, None], cond_h, None, m=32, generator=torch.Generator().manual_seed(0)
-    )
-    return res[:, 0] * ref.alpha, scale > 0
-
-
 # slow: trains for hundreds of steps (make test-all); the fast suite keeps the short checks.
 @pytest.mark.slow
 def test_one_step_meanflow_refiner_keeps_the_residual_spread() -> None:
     # Scaled target: +-2 on the active coordinates (std 2), 0 elsewhere. At init the M residuals
     # are the unit source noise everywhere; one-step flow matching collapses toward the mean 0.
     torch.manual_seed(0)
-    res, active = _train_refiner(MeanFlowRefiner(L, D, None, **NET, n_steps=1), 300)
+    res, active = train_on_two_point_residuals(
+        MeanFlowRefiner(L, D, None, **NET, n_steps=1), 300, L, D
+    )
     sd = res.std(dim=1)  # (B, L, D) spread over the M residuals
     assert 1.5 < sd[:, active].mean() < 2.5
     assert sd[:, ~active].mean() < 0.75  # learnt: the inactive coordinates lost their noise
     torch.manual_seed(0)
-    res_flow, _ = _train_refiner(FlowRefiner(L, D, None, **NET, n_steps=1), 600)
+    res_flow, _ = train_on_two_point_residuals(
+        FlowRefiner(L, D, None, **NET, n_steps=1), 600, L, D
+    )
     assert res_flow.std(dim=1)[:, active].mean() < 1.0
 
 

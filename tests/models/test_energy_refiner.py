@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import pytest
 import torch
-from torch import Tensor
 
-from prediflow.flow import estimate_alpha
 from prediflow.models.refiners import EnergyRefiner, FlowRefiner
 from prediflow.models.refiners.energy import fair_energy_score
 from tests.conftest import compose_cfg, tiny_overrides
+from tests.helpers import train_on_two_point_residuals
 
 L, D = 4, 6
 NET = dict(latent=32, depth=1, n_heads=2, ff_dim=32, dropout=0.0)
@@ -60,46 +59,20 @@ def test_init_shapes_and_noise_mapping() -> None:
         EnergyRefiner(L, D, None, n_draws=1, **NET)
 
 
-def _batch(B: int, g: torch.Generator, scale: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """Residual = +-scale with a random sign per window (std = scale), independent of the input."""
-    y_init, cond_h = torch.randn(B, L, D, generator=g), torch.randn(B, L, D, generator=g)
-    sign = torch.where(torch.rand(B, 1, 1, generator=g) < 0.5, -1.0, 1.0)
-    return y_init + scale * sign, y_init, cond_h
-
-
-def _train(ref: torch.nn.Module, steps: int) -> tuple[Tensor, Tensor]:
-    g = torch.Generator().manual_seed(1)
-    scale = torch.zeros(L, D)
-    scale[:2, :3] = 0.1
-    y, y_init, _ = _batch(2048, g, scale)
-    ref.set_alpha(estimate_alpha(y - y_init))
-    opt = torch.optim.Adam(ref.parameters(), 2e-3)
-    for _ in range(steps):
-        y, y_init, cond_h = _batch(128, g, scale)
-        loss = ref.loss(y, y_init, cond_h)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    ref.eval()
-    _, y_init, cond_h = _batch(64, g, scale)
-    res = ref.refine_residuals(
-        y_init[:, None], cond_h, None, m=32, generator=torch.Generator().manual_seed(0)
-    )
-    return res[:, 0] * ref.alpha, scale > 0  # (64, 32, L, D) scaled residuals
-
-
 # slow: trains for hundreds of steps (make test-all); the fast suite keeps the short checks.
 @pytest.mark.slow
 def test_one_step_energy_refiner_keeps_the_spread_the_flow_step_loses() -> None:
     # Scaled target: +-2 on the active coordinates (std 2), 0 elsewhere.
     torch.manual_seed(0)
-    res, active = _train(EnergyRefiner(L, D, None, **NET), 300)
+    res, active = train_on_two_point_residuals(EnergyRefiner(L, D, None, **NET), 300, L, D)
     sd = res.std(dim=1)  # (64, L, D) spread over the M residuals
     assert 1.5 < sd[:, active].mean() < 2.5
     assert sd[:, ~active].mean() < 0.5  # the inactive coordinates carry no spread
     assert res[..., active].mean().abs() < 0.5  # centred on the residual mean, 0
     torch.manual_seed(0)
-    res_flow, _ = _train(FlowRefiner(L, D, None, **NET, n_steps=1), 600)
+    res_flow, _ = train_on_two_point_residuals(
+        FlowRefiner(L, D, None, **NET, n_steps=1), 600, L, D
+    )
     assert res_flow.std(dim=1)[:, active].mean() < 1.0
 
 
