@@ -47,6 +47,17 @@ def inputs(B: int, N: int, robot: bool, seed: int = 0) -> tuple[Tensor, Tensor, 
 
 
 # --------------------------------------------------------------------- shared = original path
+def assert_shared_matches_original(ref: torch.nn.Module, robot: bool) -> None:
+    """``ref`` (eval, alpha set) gives the same residuals with and without shared conditions,
+    and they are not just the coarse predictions."""
+    y_init, cond_h, cond_r = inputs(2, 3, robot)
+    fast = ref.refine(y_init, cond_h, cond_r, 4, "all", torch.Generator().manual_seed(1))
+    ref.share_conditions = False
+    slow = ref.refine(y_init, cond_h, cond_r, 4, "all", torch.Generator().manual_seed(1))
+    assert (fast - slow).abs().max() <= 1e-5
+    assert (slow - y_init.repeat_interleave(4, dim=1)).abs().max() > 0.1  # not trivial
+
+
 @pytest.mark.parametrize("robot", [False, True])
 @pytest.mark.parametrize("param", ["velocity", "data"])
 @pytest.mark.parametrize("n_steps,solver", [(1, "euler"), (2, "midpoint")])
@@ -55,12 +66,7 @@ def test_flow_shared_path_matches_the_original_path(robot, param, n_steps, solve
         L, D, DR if robot else None, n_steps=n_steps, solver=solver, param=param, **NET
     )
     perturb(ref).eval().set_alpha(2.0)
-    y_init, cond_h, cond_r = inputs(2, 3, robot)
-    fast = ref.refine(y_init, cond_h, cond_r, 4, "all", torch.Generator().manual_seed(1))
-    ref.share_conditions = False
-    slow = ref.refine(y_init, cond_h, cond_r, 4, "all", torch.Generator().manual_seed(1))
-    assert (fast - slow).abs().max() <= 1e-5
-    assert (slow - y_init.repeat_interleave(4, dim=1)).abs().max() > 0.1  # not trivial
+    assert_shared_matches_original(ref, robot)
 
 
 def test_shared_inputs_are_computed_once_per_coarse_prediction() -> None:
@@ -79,12 +85,7 @@ def test_shared_inputs_are_computed_once_per_coarse_prediction() -> None:
 def test_meanflow_shared_path_matches_the_original_path(robot, n_steps) -> None:
     ref = perturb(MeanFlowRefiner(L, D, DR if robot else None, n_steps=n_steps, **NET)).eval()
     ref.set_alpha(2.0)
-    y_init, cond_h, cond_r = inputs(2, 3, robot)
-    fast = ref.refine(y_init, cond_h, cond_r, 4, "all", torch.Generator().manual_seed(1))
-    ref.share_conditions = False
-    slow = ref.refine(y_init, cond_h, cond_r, 4, "all", torch.Generator().manual_seed(1))
-    assert (fast - slow).abs().max() <= 1e-5
-    assert (slow - y_init.repeat_interleave(4, dim=1)).abs().max() > 0.1  # not trivial
+    assert_shared_matches_original(ref, robot)
 
 
 def test_meanflow_one_step_uses_the_interval_time() -> None:
