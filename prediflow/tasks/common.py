@@ -18,7 +18,7 @@ from omegaconf import DictConfig
 
 from prediflow.lit.csv_logger import ResumableCSVLogger
 from prediflow.lit.resume import resume_path
-from prediflow.models.build import plain
+from prediflow.models.build import plain, robot_conditioned
 from prediflow.report.schema import write_metrics
 from prediflow.report.summary import format_summary, run_files
 
@@ -44,7 +44,7 @@ def check_run_config(cfg: DictConfig) -> None:
             raise ValueError(f"eval.{key} must be >= 1 (N and M count samples), got {ev[key]}")
     if cfg.agg not in ("mean", "all"):
         raise ValueError(f"agg must be 'mean' or 'all', got {cfg.agg!r}")
-    if cfg.robot_cond and name not in (None, "none") and cfg.data.get("n_keypoints") is None:
+    if robot_conditioned(cfg) and cfg.data.get("n_keypoints") is None:
         raise ValueError(
             f"robot_cond=true but data={cfg.data.name} has no robot/partner stream "
             "(data.n_keypoints is null); run with robot_cond=false"
