@@ -82,7 +82,7 @@ class FixedSampler(nn.Module):
         self.n, self.m, self.agg = n, m, agg
         # Stochastic refiners (flow, meanflow, energy) map given source noise to residuals.
         self.stochastic = callable(getattr(ref, "residuals_from_noise", None))
-        proj = history_projector(inner.n_coeffs, inner.t_obs, inner.n_frames)  # (L, L)
+        proj = history_projector(inner.n_dct, inner.t_obs, inner.n_frames)  # (L, L)
         self.register_buffer("proj", proj.to(model.dct.dtype), persistent=False)
 
     def _condition(self, obs: Tensor) -> Tensor:
@@ -174,7 +174,7 @@ def draw_noise(
         deterministic refiner or none.
     """
     ref = sampler.model.dct
-    L, D = sampler.predictor.n_coeffs, sampler.predictor.dim
+    L, D = sampler.predictor.n_dct, sampler.predictor.dim
     opts = {"generator": generator, "dtype": ref.dtype, "device": ref.device}
     shape = (batch, sampler.n, L, D)
     out: dict[str, Tensor | None] = {

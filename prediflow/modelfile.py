@@ -3,7 +3,7 @@
 A ``prediflow.pt`` file holds plain containers and tensors only::
 
     {"format": "prediflow/1", "kind": "predictor" | "pipeline", "config": {...resolved run cfg...},
-     "data_signature": str, "dims": {"t_obs", "t_pred", "n_coeffs", "n_joints", "n_keypoints"},
+     "data_signature": str, "dims": {"t_obs", "t_pred", "n_dct", "n_joints", "n_keypoints"},
      "predictor": state_dict, "refiner": state_dict | None}
 
 so a trained model is rebuilt from its own config with no pickled Python objects
@@ -103,7 +103,28 @@ def load_model_file(path: str | Path, map_location: str | torch.device = "cpu") 
             )
         raise ValueError(f"checkpoint {path} has format {got!r}, expected {FORMAT!r}")
     check_blob(blob, path)
+    blob["dims"] = current_dims(blob["dims"])
     return blob
+
+
+#: Names a model file's ``dims`` used before they were renamed, with their current names
+#: (``n_coeffs`` was the model layer's name for the data config's ``n_dct``).
+LEGACY_DIMS = {"n_coeffs": "n_dct"}
+
+
+def current_dims(dims: Mapping[str, Any]) -> dict[str, Any]:
+    """A stored ``dims`` mapping with legacy names (:data:`LEGACY_DIMS`) renamed.
+
+    Raises:
+        ValueError: if a legacy name and its current name are both present.
+    """
+    out = dict(dims)
+    for old, new in LEGACY_DIMS.items():
+        if old in out:
+            if new in out:
+                raise ValueError(f"dims hold both {old!r} and its current name {new!r}")
+            out[new] = out.pop(old)
+    return out
 
 
 def check_stored_config(obj: Any, where: str) -> None:

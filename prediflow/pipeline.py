@@ -53,11 +53,11 @@ from prediflow.inputs import (
     flatten_poses,
 )
 from prediflow.modelfile import load_model_file
-from prediflow.models.build import Dims, build_predictor_net, build_refiner_net
+from prediflow.models.build import Dims, build_predictor_net, build_refiner_net, robot_conditioned
 from prediflow.models.nn.precision import cast_network
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.models.refiners.base import InteractionSETransformerNet
-from prediflow.ops.dct import dct_matrix, observation_dct
+from prediflow.ops.dct import observation_dct
 from prediflow.streaming import StreamingPredictor
 
 #: The public API (README, examples/deploy.py): the pipeline, its loader, and the deployment
@@ -98,7 +98,7 @@ class PrediFlow(nn.Module):
         refiner: a refiner with ``refine(...)`` (CONTRACTS.md) or ``None``.
         t_obs: T_o observed frames.
         t_pred: T_p predicted frames.
-        n_coeffs: L DCT coefficients kept.
+        n_dct: L DCT coefficients kept.
         robot_cond: whether the refiner takes the robot observation; ``None``: as the refiner
             was built (its ``robot_dim``, the single record of it), which a given value must
             match.
@@ -111,7 +111,7 @@ class PrediFlow(nn.Module):
         refiner: nn.Module | None,
         t_obs: int,
         t_pred: int,
-        n_coeffs: int,
+        n_dct: int,
         robot_cond: bool | None = None,
         deploy: Deployment | None = None,
     ) -> None:
@@ -119,10 +119,25 @@ class PrediFlow(nn.Module):
         self.deploy = Deployment() if deploy is None else deploy
         self.predictor = predictor
         self.refiner = refiner
-        self.t_obs, self.t_pred, self.n_coeffs = int(t_obs), int(t_pred), int(n_coeffs)
+        self.t_obs, self.t_pred, self.n_dct = int(t_obs), int(t_pred), int(n_dct)
         self.robot_cond = refiner_robot_cond(refiner, robot_cond)
-        total = self.t_obs + self.t_pred
-        self.register_buffer("dct", dct_matrix(total, n_coeffs), persistent=False)  # (L, T)
+        window = (self.t_obs, self.t_pred, self.n_dct)
+        inner = getattr(predictor, "predictor", predictor)  # FrozenPredictor
+        built = tuple(getattr(inner, key, None) for key in ("t_obs", "t_pred", "n_dct"))
+        if built != window:
+            raise ValueError(
+                f"the predictor is built for (t_obs, t_pred, n_dct) = {built}, the pipeline for "
+                f"{window}"
+            )
+
+    @property
+    def dct(self) -> Tensor:
+        """(L, T) matrix ``D_L``: the predictor's own (one DCT matrix per model).
+
+        A non-persistent buffer of the predictor, so it follows ``.to(device)`` and ``.double()``
+        and is rebuilt from the constructor arguments rather than stored.
+        """
+        return getattr(self.predictor, "predictor", self.predictor).dct
 
     @property
     def n_frames(self) -> int:
@@ -451,7 +466,7 @@ def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu") ->
     predictor.load_state_dict(blob["predictor"])
     refiner = None
     if blob.get("refiner") is not None:
-        refiner = build_refiner_net(cfg["refiner"], dims, bool(cfg["robot_cond"]))
+        refiner = build_refiner_net(cfg["refiner"], dims, robot_conditioned(cfg))
         refiner.load_state_dict(blob["refiner"])
     try:
         deploy = Deployment.from_config(cfg.get("deploy"))
@@ -462,7 +477,7 @@ def load_pipeline(path: str | Path, map_location: str | torch.device = "cpu") ->
         refiner,
         dims.t_obs,
         dims.t_pred,
-        dims.n_coeffs,
+        dims.n_dct,
         deploy=deploy,
     )
     return model.to(map_location).eval()

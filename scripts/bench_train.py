@@ -37,7 +37,7 @@ from prediflow.metrics.timing import device_name
 from prediflow.models.registry import build_net
 from prediflow.optim import ema_update
 
-SHAPES = {"t_obs": 30, "t_pred": 120, "n_coeffs": 20, "n_joints": 24, "n_keypoints": 8}
+SHAPES = {"t_obs": 30, "t_pred": 120, "n_dct": 20, "n_joints": 24, "n_keypoints": 8}
 BATCH = 256
 
 NETS: dict[str, dict[str, Any]] = {
@@ -78,12 +78,12 @@ def make_step(model_name: str, variant: str) -> Callable[[], None]:
     """One training step closure for ``model_name`` under ``variant`` (state kept inside)."""
     torch.manual_seed(0)
     s = SHAPES
-    dim, L = 3 * s["n_joints"], s["n_coeffs"]
+    dim, L = 3 * s["n_joints"], s["n_dct"]
     y = torch.randn(BATCH, L, dim)
     cond_h = torch.randn(BATCH, L, dim)
     if model_name == "refiner":
         net = build_net(
-            "refiner", NETS["refiner"], n_coeffs=L, dim=dim, robot_dim=3 * s["n_keypoints"]
+            "refiner", NETS["refiner"], n_dct=L, dim=dim, robot_dim=3 * s["n_keypoints"]
         )
         net.set_alpha(1.0)
         predictor = build_net(
@@ -92,7 +92,7 @@ def make_step(model_name: str, variant: str) -> Callable[[], None]:
             t_obs=s["t_obs"],
             t_pred=s["t_pred"],
             n_joints=s["n_joints"],
-            n_coeffs=L,
+            n_dct=L,
         ).eval()
         cond_r = torch.randn(BATCH, L, 3 * s["n_keypoints"])
         fixed = predictor.sample(cond_h, 1)[:, 0].detach()
@@ -112,7 +112,7 @@ def make_step(model_name: str, variant: str) -> Callable[[], None]:
             "t_obs": s["t_obs"],
             "t_pred": s["t_pred"],
             "n_joints": s["n_joints"],
-            "n_coeffs": L,
+            "n_dct": L,
         }
         teacher = build_net("predictor", NETS["transfusion"], **shape_kw).eval()
         net = build_net("predictor", NETS["swiftdiff"], **shape_kw)
@@ -134,7 +134,7 @@ def make_step(model_name: str, variant: str) -> Callable[[], None]:
             t_obs=s["t_obs"],
             t_pred=s["t_pred"],
             n_joints=s["n_joints"],
-            n_coeffs=L,
+            n_dct=L,
         )
         x_full = torch.randn(BATCH, s["t_obs"] + s["t_pred"], dim)
 

@@ -126,7 +126,7 @@ def two_point_residuals(
 
 
 def train_on_two_point_residuals(
-    ref: torch.nn.Module, steps: int, n_coeffs: int, dim: int
+    ref: torch.nn.Module, steps: int, n_dct: int, dim: int
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Train ``ref`` (Adam, lr 2e-3, batches of 128) on a two-point residual of std 0.1 on the
     first 2 coefficients x 3 coordinates (0 elsewhere); α fitted on 2048 windows first.
@@ -136,7 +136,7 @@ def train_on_two_point_residuals(
         (64, 32, L, D), and the (L, D) mask of the coordinates whose residual is not 0.
     """
     g = torch.Generator().manual_seed(1)
-    scale = torch.zeros(n_coeffs, dim)
+    scale = torch.zeros(n_dct, dim)
     scale[:2, :3] = 0.1
     y, y_init, _ = two_point_residuals(2048, g, scale)
     ref.set_alpha(estimate_alpha(y - y_init))

@@ -73,15 +73,15 @@ def test_the_module_refuses_to_fit_without_alpha_and_set_alpha_reaches_the_ema()
 
 
 def test_dims_round_trip_through_a_model_file_mapping() -> None:
-    dims = Dims(t_obs=30, t_pred=60, n_coeffs=20, n_joints=24, n_keypoints=7, fps=60)
+    dims = Dims(t_obs=30, t_pred=60, n_dct=20, n_joints=24, n_keypoints=7, fps=60)
     stored = dims.as_dict()
-    assert list(stored) == ["t_obs", "t_pred", "n_coeffs", "n_joints", "n_keypoints", "fps"]
+    assert list(stored) == ["t_obs", "t_pred", "n_dct", "n_joints", "n_keypoints", "fps"]
     assert Dims.of(stored) == dims and Dims.of(dims) is dims
     assert dims.n_frames == 90 and dims.robot_dim(True) == 21 and dims.robot_dim(False) is None
     old = Dims.of({k: v for k, v in stored.items() if k != "fps"})  # files before fps existed
     assert old.fps is None and "fps" not in old.as_dict()
     with pytest.raises(ValueError, match="n_joints"):
-        Dims.of({"t_obs": 30, "t_pred": 60, "n_coeffs": 20})
+        Dims.of({"t_obs": 30, "t_pred": 60, "n_dct": 20})
     with pytest.raises(ValueError, match="no robot stream"):
         Dims(30, 60, 20, 24).robot_dim(True)
 

@@ -65,7 +65,7 @@ def data_dims(data_cfg: Any) -> dict[str, Any]:
     return {
         "t_obs": int(round(float(data_cfg.obs_seconds) * fps)),
         "t_pred": int(round(float(data_cfg.pred_seconds) * fps)),
-        "n_coeffs": int(data_cfg.n_dct),
+        "n_dct": int(data_cfg.n_dct),
         "n_joints": int(data_cfg.n_joints),
         "n_keypoints": None if data_cfg.n_keypoints is None else int(data_cfg.n_keypoints),
         "fps": fps,
@@ -135,7 +135,7 @@ def build_pipeline(
         ref,
         dims["t_obs"],
         dims["t_pred"],
-        dims["n_coeffs"],
+        dims["n_dct"],
         robot_cond=robot_cond,
     )
     return model.eval()

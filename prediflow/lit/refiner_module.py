@@ -74,7 +74,7 @@ class RefinerModule(L.LightningModule):
             self.ema,
             self.model.t_obs,
             self.model.t_pred,
-            self.model.n_coeffs,
+            self.model.n_dct,
             self.model.robot_cond,
         )
 

@@ -29,7 +29,8 @@ class Dims:
     Args:
         t_obs: T_o observed frames.
         t_pred: T_p predicted frames.
-        n_coeffs: L DCT coefficients kept (the data config's ``n_dct``).
+        n_dct: L DCT coefficients kept (the data config's ``n_dct``; model files written before
+            the rename call it ``n_coeffs``, :func:`prediflow.modelfile.current_dims`).
         n_joints: J human joints.
         n_keypoints: K robot (or partner) keypoints; ``None`` for data without that stream.
         fps: frame rate in Hz; ``None`` in model files written before it was recorded.
@@ -37,7 +38,7 @@ class Dims:
 
     t_obs: int
     t_pred: int
-    n_coeffs: int
+    n_dct: int
     n_joints: int
     n_keypoints: int | None = None
     fps: float | None = None
@@ -67,7 +68,7 @@ class Dims:
         """``value`` itself, or the ``Dims`` of a stored mapping (a model file's ``dims``).
 
         Raises:
-            ValueError: if a required entry (t_obs, t_pred, n_coeffs, n_joints) is missing.
+            ValueError: if a required entry (t_obs, t_pred, n_dct, n_joints) is missing.
         """
         if isinstance(value, Dims):
             return value
@@ -92,12 +93,12 @@ def plain(cfg: Any) -> Any:
 
 
 def dims_of(dm: Any) -> Dims:
-    """Shape facts of a set-up datamodule (the one place its ``n_dct`` becomes ``n_coeffs``)."""
+    """Shape facts of a set-up datamodule, under the names the data config uses."""
     has_robot = dm.has_robot
     return Dims(
         t_obs=dm.spec.t_obs,
         t_pred=dm.spec.t_pred,
-        n_coeffs=int(dm.n_dct),
+        n_dct=int(dm.n_dct),
         n_joints=dm.n_joints,
         n_keypoints=int(dm.trials["train"][0].robot.shape[1]) if has_robot else None,
         fps=dm.fps,
@@ -122,7 +123,7 @@ def build_predictor_net(pcfg: Any, dims: Dims | Mapping[str, Any]) -> nn.Module:
         t_obs=dims.t_obs,
         t_pred=dims.t_pred,
         n_joints=dims.n_joints,
-        n_coeffs=dims.n_coeffs,
+        n_dct=dims.n_dct,
     )
 
 
@@ -140,7 +141,7 @@ def build_refiner_net(
     return build_net(
         "refiner",
         rcfg["net"],
-        n_coeffs=dims.n_coeffs,
+        n_dct=dims.n_dct,
         dim=3 * dims.n_joints,
         robot_dim=dims.robot_dim(robot_cond),
     )

@@ -19,7 +19,7 @@ from prediflow.ops.padding import pad_last_frame
 
 def dct_matrix(
     n_frames: int,
-    n_coeffs: int | None = None,
+    n_dct: int | None = None,
     dtype: torch.dtype = torch.float32,
     device: torch.device | str | None = None,
 ) -> Tensor:
@@ -27,7 +27,7 @@ def dct_matrix(
 
     Args:
         n_frames: T, the number of frames transformed.
-        n_coeffs: L, the number of low-frequency rows kept (default: all T).
+        n_dct: L, the number of low-frequency rows kept (default: all T).
         dtype: dtype of the result (built in float64, then cast).
         device: device of the result.
 
@@ -35,33 +35,33 @@ def dct_matrix(
         (L, T) matrix ``D_L``.
 
     Raises:
-        ValueError: if ``n_frames < 1`` or ``n_coeffs`` is outside ``[1, n_frames]``.
+        ValueError: if ``n_frames < 1`` or ``n_dct`` is outside ``[1, n_frames]``.
     """
     if n_frames < 1:
         raise ValueError(f"n_frames must be >= 1, got {n_frames}")
-    n_coeffs = n_frames if n_coeffs is None else n_coeffs
-    if not 1 <= n_coeffs <= n_frames:
-        raise ValueError(f"n_coeffs must be in [1, {n_frames}], got {n_coeffs}")
-    k = torch.arange(n_coeffs, dtype=torch.float64, device=device)[:, None]
+    n_dct = n_frames if n_dct is None else n_dct
+    if not 1 <= n_dct <= n_frames:
+        raise ValueError(f"n_dct must be in [1, {n_frames}], got {n_dct}")
+    k = torch.arange(n_dct, dtype=torch.float64, device=device)[:, None]
     i = torch.arange(n_frames, dtype=torch.float64, device=device)[None, :]
     mat = torch.cos(math.pi * (i + 0.5) * k / n_frames) * math.sqrt(2.0 / n_frames)
     mat[0] = mat[0] / math.sqrt(2.0)
     return mat.to(dtype)
 
 
-def to_dct(x: Tensor, n_coeffs: int | None = None) -> Tensor:
-    """Transform the time axis of ``x`` to its first ``n_coeffs`` DCT coefficients.
+def to_dct(x: Tensor, n_dct: int | None = None) -> Tensor:
+    """Transform the time axis of ``x`` to its first ``n_dct`` DCT coefficients.
 
     Args:
         x: (..., T, D) signal.
-        n_coeffs: L coefficients kept (default: all T).
+        n_dct: L coefficients kept (default: all T).
 
     Returns:
         (..., L, D) coefficients, same dtype and device as ``x``.
     """
     if x.dim() < 2:
         raise ValueError(f"to_dct expects (..., T, D), got shape {tuple(x.shape)}")
-    mat = dct_matrix(x.shape[-2], n_coeffs, dtype=x.dtype, device=x.device)  # (L, T)
+    mat = dct_matrix(x.shape[-2], n_dct, dtype=x.dtype, device=x.device)  # (L, T)
     return torch.matmul(mat, x)  # (..., L, D)
 
 

@@ -19,12 +19,14 @@ from omegaconf import DictConfig
 from prediflow.lit.csv_logger import ResumableCSVLogger
 from prediflow.lit.resume import resume_path
 from prediflow.models.build import plain, robot_conditioned
+from prediflow.report.runs import REFINER_NAMES
 from prediflow.report.schema import write_metrics
 from prediflow.report.summary import format_summary, run_files
 
 log = logging.getLogger(__name__)
 
-REFINERS = ("flow", "meanflow", "energy", "det", "gcn", "none")
+#: The ``refiner=`` names a run accepts: those the report has paper names for, and ``none``.
+REFINERS = (*dict.fromkeys(name for name, _ in REFINER_NAMES), "none")
 
 
 def config_hash(obj: Any) -> str:

@@ -69,7 +69,7 @@ LAYOUT_FACTS = {
     "fps": "frame rate",
     "t_obs": "observation length",
     "t_pred": "prediction length",
-    "n_coeffs": "DCT size",
+    "n_dct": "DCT size",
 }
 
 
@@ -252,7 +252,7 @@ def model_layout(dims: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def trials_layout(
-    trials: Sequence[Trial], obs_seconds: float, pred_seconds: float, n_coeffs: int
+    trials: Sequence[Trial], obs_seconds: float, pred_seconds: float, n_dct: int
 ) -> dict[str, Any]:
     """The :data:`LAYOUT_FACTS` of trials cut into windows of ``obs_seconds + pred_seconds``.
 
@@ -269,7 +269,7 @@ def trials_layout(
         "fps": float(first.fps),
         "t_obs": spec.t_obs,
         "t_pred": spec.t_pred,
-        "n_coeffs": int(n_coeffs),
+        "n_dct": int(n_dct),
     }
 
 
@@ -303,7 +303,7 @@ def describe_layout(layout: Mapping[str, Any], with_keypoints: bool = True) -> s
     rate = f"{float(fps):g} Hz" if isinstance(fps, int | float) else "? Hz"
     return (
         f"{', '.join(parts)} at {rate} (windows of {layout.get('t_obs')} + "
-        f"{layout.get('t_pred')} frames, {layout.get('n_coeffs')} DCT coefficients)"
+        f"{layout.get('t_pred')} frames, {layout.get('n_dct')} DCT coefficients)"
     )
 
 

@@ -391,7 +391,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         None,
         dims.t_obs,
         dims.t_pred,
-        dims.n_coeffs,
+        dims.n_dct,
         robot_cond=False,
     )
     cfg_eval = OmegaConf.merge(cfg, {"refiner": {"name": "none", "net": None}})

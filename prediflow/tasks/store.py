@@ -78,7 +78,7 @@ def load_predictor_file(path: str | Path, dm: Any) -> nn.Module:
     check_data_signature(blob, dm.signature(), path)
     dims = dims_of(dm)
     saved = blob["dims"]
-    for key in ("t_obs", "t_pred", "n_coeffs", "n_joints"):
+    for key in ("t_obs", "t_pred", "n_dct", "n_joints"):
         want = getattr(dims, key)
         if saved.get(key) != want:
             raise ValueError(f"checkpoint {path} has {key}={saved.get(key)}, data has {want}")

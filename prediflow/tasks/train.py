@@ -83,7 +83,7 @@ def build_pipeline(cfg: DictConfig, dm: Any, predictor: FrozenPredictor) -> Pred
         refiner,
         dims.t_obs,
         dims.t_pred,
-        dims.n_coeffs,
+        dims.n_dct,
         robot_cond,
         deploy=Deployment.from_config(plain(cfg.get("deploy"))),
     )

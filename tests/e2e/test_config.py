@@ -50,7 +50,7 @@ def test_every_predictor_composes_and_builds(predictor: str, tmp_path) -> None:
         "pretrain", [f"predictor={predictor}", "experiment=tiny", f"paths.output_dir={tmp_path}"]
     )
     net = build_predictor_net(
-        cfg.predictor, {"t_obs": 30, "t_pred": 120, "n_coeffs": 20, "n_joints": 21}
+        cfg.predictor, {"t_obs": 30, "t_pred": 120, "n_dct": 20, "n_joints": 21}
     )
     assert net.dim == 63
 
@@ -66,7 +66,7 @@ def test_six_combinations_instantiate(refiner: str, robot_cond: bool, tmp_path) 
         ],
     )
     check_run_config(cfg)
-    dims = {"t_obs": 30, "t_pred": 120, "n_coeffs": 20, "n_joints": 24, "n_keypoints": 8}
+    dims = {"t_obs": 30, "t_pred": 120, "n_dct": 20, "n_joints": 24, "n_keypoints": 8}
     net = build_refiner_net(cfg.refiner, dims, robot_cond)
     assert (net.robot_dim is not None) == robot_cond
     trainer = instantiate(cfg.trainer, logger=False)

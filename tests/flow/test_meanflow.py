@@ -282,7 +282,7 @@ def test_meanflow_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> N
     refiner = build_refiner_net(cfg.refiner, dims, robot_cond=True)  # through the registry
     assert isinstance(refiner, MeanFlowRefiner) and refiner.robot_dim == 3 * dims.n_keypoints
     predictor = FrozenPredictor(build_predictor_net(cfg.predictor, dims))
-    model = PrediFlow(predictor, refiner, dims.t_obs, dims.t_pred, dims.n_coeffs, True)
+    model = PrediFlow(predictor, refiner, dims.t_obs, dims.t_pred, dims.n_dct, True)
     module = RefinerModule(model, lr=1e-3, val_n=2, val_m=2, fps=dm.fps)
     loader = DataLoader(dm.train_dataset(epoch=0), batch_size=dm.batch_size)
     module.set_alpha(estimate_refiner_alpha(model, loader, n_batches=1))

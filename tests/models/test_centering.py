@@ -7,7 +7,7 @@ import torch
 
 from prediflow.models.predictors import DLow, HumanMAC, SwiftDiff, TransFusion
 
-SMALL = {"t_obs": 6, "t_pred": 10, "n_joints": 2, "n_coeffs": 8}
+SMALL = {"t_obs": 6, "t_pred": 10, "n_joints": 2, "n_dct": 8}
 
 
 def _perturb(model: torch.nn.Module) -> None:

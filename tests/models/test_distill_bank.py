@@ -13,7 +13,7 @@ from prediflow.models.predictors.distill import (
 )
 from prediflow.models.registry import build_net
 
-SHAPES = {"t_obs": 4, "t_pred": 6, "n_joints": 2, "n_coeffs": 5}
+SHAPES = {"t_obs": 4, "t_pred": 6, "n_joints": 2, "n_dct": 5}
 TEACHER = {
     "_target_": "prediflow.models.predictors.transfusion.TransFusion",
     "latent": 16,

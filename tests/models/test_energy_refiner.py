@@ -93,7 +93,7 @@ def test_energy_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> Non
     refiner = build_refiner_net(cfg.refiner, dims, robot_cond=True)  # through the registry
     assert isinstance(refiner, EnergyRefiner) and refiner.n_draws == cfg.refiner.net.n_draws
     predictor = FrozenPredictor(build_predictor_net(cfg.predictor, dims))
-    model = PrediFlow(predictor, refiner, dims.t_obs, dims.t_pred, dims.n_coeffs, True)
+    model = PrediFlow(predictor, refiner, dims.t_obs, dims.t_pred, dims.n_dct, True)
     module = RefinerModule(model, lr=1e-3, val_n=2, val_m=2, fps=dm.fps)
     loader = DataLoader(dm.train_dataset(epoch=0), batch_size=dm.batch_size)
     module.set_alpha(estimate_refiner_alpha(model, loader, n_batches=1))

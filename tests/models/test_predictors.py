@@ -27,7 +27,7 @@ from prediflow.ops.padding import pad_last_frame
 
 T_OBS, T_PRED, J, L = 10, 20, 2, 8
 T, D = T_OBS + T_PRED, 3 * J
-KW = {"t_obs": T_OBS, "t_pred": T_PRED, "n_joints": J, "n_coeffs": L}
+KW = {"t_obs": T_OBS, "t_pred": T_PRED, "n_joints": J, "n_dct": L}
 TINY_TF = {"latent": 32, "depth": 1, "n_heads": 4, "ff_dim": 64, "ddim_steps": 5}
 TINY_DLOW = {"nk": 4, "nz": 8, "rnn_dim": 16, "enc_hidden": [32], "dec_hidden": [32]}
 
@@ -72,7 +72,7 @@ def test_shapes_of_sample_predict_and_loss(name: str) -> None:
     loss = model.loss(x, g)
     assert loss.dim() == 0 and torch.isfinite(loss)
     loss.backward()
-    assert "dct_m" not in model.state_dict()
+    assert "dct" not in model.state_dict()
     if name.startswith("dlow"):  # one of the two stages is frozen
         assert n_params(model) > n_params(model, trainable_only=True)
 
@@ -113,7 +113,7 @@ def test_frozen_predictor_stays_in_eval_without_grads() -> None:
     b = outer.frozen.sample(cond, 4, torch.Generator().manual_seed(0))
     assert torch.equal(a, b)  # dropout is off
     assert not a.requires_grad
-    assert (outer.frozen.t_obs, outer.frozen.n_coeffs, outer.frozen.dim) == (T_OBS, L, D)
+    assert (outer.frozen.t_obs, outer.frozen.n_dct, outer.frozen.dim) == (T_OBS, L, D)
 
 
 @pytest.mark.parametrize("name", ["transfusion", "humanmac", "swiftdiff", "dlow"])

@@ -34,7 +34,7 @@ def test_dct_round_trip_and_low_pass() -> None:
 
 
 def test_dct_bad_args() -> None:
-    with pytest.raises(ValueError, match="n_coeffs"):
+    with pytest.raises(ValueError, match="n_dct"):
         dct_matrix(10, 11)
     with pytest.raises(ValueError, match=r"\(\.\.\., T, D\)"):
         to_dct(torch.zeros(5))

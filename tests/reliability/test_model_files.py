@@ -182,6 +182,27 @@ def test_non_tensor_state_and_bad_dims_are_refused(tiny, tmp_path) -> None:
         load_model_file(tmp_path / "state.pt")
 
 
+def test_a_model_file_from_before_the_n_dct_rename_still_loads(tiny, tmp_path) -> None:
+    """Files written before ``dims.n_coeffs`` was renamed ``n_dct`` give the same model."""
+    blob = torch.load(tiny["path"], weights_only=True)
+    dims = dict(blob["dims"])
+    dims["n_coeffs"] = dims.pop("n_dct")
+    torch.save(dict(blob, dims=dims), tmp_path / "legacy.pt")
+    assert load_model_file(tmp_path / "legacy.pt")["dims"] == blob["dims"]
+    obs = torch.randn(2, 30, tiny["dm"].n_joints, 3)
+    robot = torch.randn(2, 30, dims["n_keypoints"], 3)
+    got = load_pipeline(tmp_path / "legacy.pt").predict(
+        obs, robot, n=2, m=1, generator=torch.Generator().manual_seed(0)
+    )
+    want = load_pipeline(tiny["path"]).predict(
+        obs, robot, n=2, m=1, generator=torch.Generator().manual_seed(0)
+    )
+    assert torch.equal(got, want)
+    torch.save(dict(blob, dims=dict(blob["dims"], n_coeffs=20)), tmp_path / "both.pt")
+    with pytest.raises(ValueError, match="both 'n_coeffs' and its current name 'n_dct'"):
+        load_model_file(tmp_path / "both.pt")
+
+
 def test_lightning_checkpoint_given_as_model_file_is_named(tmp_path) -> None:
     torch.save({"pytorch-lightning_version": "2.6", "state_dict": {}}, tmp_path / "last.ckpt")
     with pytest.raises(ValueError, match="Lightning training checkpoint"):
@@ -193,7 +214,7 @@ GOOD_REFINER = {"_target_": "prediflow.models.refiners.flow.FlowRefiner", "laten
 
 
 def test_registry_builds_a_known_net_with_shapes() -> None:
-    net = build_net("refiner", dict(GOOD_REFINER, depth=1), n_coeffs=4, dim=6, robot_dim=None)
+    net = build_net("refiner", dict(GOOD_REFINER, depth=1), n_dct=4, dim=6, robot_dim=None)
     assert isinstance(net, torch.nn.Module)
 
 
@@ -215,4 +236,4 @@ def test_registry_names_the_bad_key(extra: dict, message: str) -> None:
 
 def test_registry_refuses_shape_keys_from_the_config() -> None:
     with pytest.raises(ValueError, match="come from the data's shapes"):
-        build_net("refiner", dict(GOOD_REFINER, dim=6), n_coeffs=4, dim=6, robot_dim=None)
+        build_net("refiner", dict(GOOD_REFINER, dim=6), n_dct=4, dim=6, robot_dim=None)

@@ -422,3 +422,16 @@ def test_predict_fuzz_returns_finite_documented_shape_or_clear_error(
     want = (s, T_P, J, 3) if not lead else (lead[0], s, T_P, J, 3)
     assert isinstance(out, torch.Tensor) and tuple(out.shape) == want
     assert out.dtype == torch.float32 and torch.isfinite(out).all()
+
+
+# ------------------------------------------------------------------------- one DCT matrix
+def test_the_pipeline_uses_the_predictors_dct_matrix_and_checks_its_window(model) -> None:
+    """One (L, T) DCT matrix per model: the predictor's, which the pipeline reads, not copies."""
+    inner = model.predictor.predictor
+    assert model.dct is inner.dct
+    assert model.dct.shape == (L, T_O + T_P)
+    pred = SwiftDiff(T_O, T_P, J, L, latent=16, depth=1, dropout=0.0)
+    with pytest.raises(ValueError, match=r"predictor is built for .* \(4, 6, 5\), the pipeline"):
+        PrediFlow(FrozenPredictor(pred), None, T_O, T_P, L + 1)
+    with pytest.raises(ValueError, match=r"predictor is built for"):
+        PrediFlow(FrozenPredictor(pred), None, T_O + 1, T_P, L)

@@ -50,6 +50,15 @@ PAPER_IMPROVEMENT = (
 )
 
 
+def sampler_baselines(shrink_ade: float, factor: float) -> dict:
+    """A baselines block: the SwiftDiff predictor, its sample mean (ADE 0.3) and a shrunk mean."""
+    return {
+        "predictor": bmw(SWIFTDIFF),
+        "sample_mean": bmw(((0.3,) * 3,) * 4),
+        "shrink": bmw(((shrink_ade,) * 3,) * 4, shrink_factor=factor),
+    }
+
+
 @pytest.fixture
 def sweep(tmp_path: Path) -> Path:
     """A multirun dir: PrediFlow (with baselines), agg=all, det, a predictor-only run, nested."""
@@ -71,11 +80,7 @@ def sweep(tmp_path: Path) -> Path:
                 "group/idle/ade_median": 0.1,
             },
         ),
-        baselines={
-            "predictor": bmw(SWIFTDIFF),
-            "sample_mean": bmw(((0.3,) * 3,) * 4),
-            "shrink": bmw(((0.2,) * 3,) * 4, shrink_factor=0.5),
-        },
+        baselines=sampler_baselines(shrink_ade=0.2, factor=0.5),
     )
     write_run(root, "1", {**CFG, "agg": "all"}, bmw(((0.150, 0.223, 0.416),) * 4, apd=0.9))
     write_run(root, "2", {**CFG, "refiner": "det"}, bmw(((0.168, 0.231, 0.392),) * 4))
@@ -210,11 +215,7 @@ def test_shrink_row_is_dropped_when_it_repeats_another_row(tmp_path: Path, facto
         "0",
         CFG,
         bmw(PREDIFLOW),
-        baselines={
-            "predictor": bmw(SWIFTDIFF),
-            "sample_mean": bmw(((0.3,) * 3,) * 4),
-            "shrink": bmw(((0.3,) * 3,) * 4, shrink_factor=factor),
-        },
+        baselines=sampler_baselines(shrink_ade=0.3, factor=factor),
     )
     comp = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)))}["comparison"]
     labels = [r.label for r in comp.rows]

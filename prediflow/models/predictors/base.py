@@ -29,13 +29,13 @@ class Predictor(nn.Module):
         t_obs: T_o, observed frames.
         t_pred: T_p, predicted frames.
         n_joints: J, human joints (D = 3J features per frame, joint-major).
-        n_coeffs: L, DCT coefficients kept over the T-frame window.
+        n_dct: L, DCT coefficients kept over the T-frame window.
         data_scale: the model works on ``(x - last observed pose) / data_scale``; 0.1 m puts
             the motion of hrc_sim at about unit scale (see :meth:`offset`).
     """
 
     def __init__(
-        self, t_obs: int, t_pred: int, n_joints: int, n_coeffs: int = 20, data_scale: float = 1.0
+        self, t_obs: int, t_pred: int, n_joints: int, n_dct: int = 20, data_scale: float = 1.0
     ) -> None:
         super().__init__()
         if not data_scale > 0:
@@ -49,10 +49,10 @@ class Predictor(nn.Module):
         self.t_pred = t_pred
         self.n_joints = n_joints
         self.n_frames = t_obs + t_pred
-        self.n_coeffs = n_coeffs
+        self.n_dct = n_dct
         self.dim = 3 * n_joints
         # Constants, rebuilt from the constructor arguments: kept out of the state dict.
-        self.register_buffer("dct_m", dct_matrix(self.n_frames, n_coeffs), persistent=False)
+        self.register_buffer("dct", dct_matrix(self.n_frames, n_dct), persistent=False)
 
     def condition(self, human_obs: Tensor) -> Tensor:
         """DCT of the LastFrame-padded observation.
@@ -68,15 +68,15 @@ class Predictor(nn.Module):
             raise ValueError(
                 f"expected (B, {self.t_obs}, {self.n_joints}, 3), got {tuple(human_obs.shape)}"
             )
-        return observation_dct(obs, self.dct_m)  # (B, L, D)
+        return observation_dct(obs, self.dct)  # (B, L, D)
 
     def to_dct(self, x: Tensor) -> Tensor:
         """(..., T, D) frames -> (..., L, D) coefficients with the stored matrix."""
-        return self.dct_m.to(x.dtype) @ x
+        return self.dct.to(x.dtype) @ x
 
     def to_time(self, y: Tensor) -> Tensor:
         """(..., L, D) coefficients -> (..., T, D) low-pass frames with the stored matrix."""
-        return self.dct_m.to(y.dtype).T @ y
+        return self.dct.to(y.dtype).T @ y
 
     def offset(self, cond: Tensor) -> Tensor:
         """The pose the model works relative to: (B, L, D) condition -> (B, D).
@@ -91,7 +91,7 @@ class Predictor(nn.Module):
 
     def shift(self, offset: Tensor) -> Tensor:
         """DCT coefficients of a constant pose over the window: (B, D) -> (B, L, D)."""
-        ones = self.dct_m.to(offset.dtype).sum(dim=-1)  # (L,) = D_L @ 1
+        ones = self.dct.to(offset.dtype).sum(dim=-1)  # (L,) = D_L @ 1
         return ones[:, None] * offset[..., None, :]
 
     def center_window(self, x_full: Tensor) -> tuple[Tensor, Tensor]:
@@ -120,9 +120,9 @@ class Predictor(nn.Module):
         Returns:
             (B, N, L, D) DCT coefficients of the full window.
         """
-        if cond.dim() != 3 or cond.shape[-2:] != (self.n_coeffs, self.dim):
+        if cond.dim() != 3 or cond.shape[-2:] != (self.n_dct, self.dim):
             raise ValueError(
-                f"cond must be (B, {self.n_coeffs}, {self.dim}), got {tuple(cond.shape)}"
+                f"cond must be (B, {self.n_dct}, {self.dim}), got {tuple(cond.shape)}"
             )
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
@@ -179,7 +179,7 @@ class DiffusionPredictor(Predictor):
 
     Args:
         net: ``net(x_t, t, cond, cond_mask) -> eps, v or x0`` (B, L, D).
-        t_obs, t_pred, n_joints, n_coeffs: see :class:`Predictor`.
+        t_obs, t_pred, n_joints, n_dct: see :class:`Predictor`.
         noise_steps: diffusion steps of the schedule.
         ddim_steps: DDIM steps used by ``sample``.
         p_uncond: condition-dropout probability during training.
@@ -193,7 +193,7 @@ class DiffusionPredictor(Predictor):
         t_obs: int,
         t_pred: int,
         n_joints: int,
-        n_coeffs: int = 20,
+        n_dct: int = 20,
         noise_steps: int = 1000,
         ddim_steps: int = 100,
         p_uncond: float = 0.2,
@@ -201,7 +201,7 @@ class DiffusionPredictor(Predictor):
         prediction: str = "eps",
         grid_frac: float = 0.0,
     ) -> None:
-        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
+        super().__init__(t_obs, t_pred, n_joints, n_dct, data_scale)
         self.net = net
         self.diffusion = GaussianDiffusion(noise_steps, ddim_steps, prediction, grid_frac)
         self.ddim_steps = ddim_steps
@@ -256,9 +256,9 @@ class FrozenPredictor(nn.Module):
         return self.predictor.t_pred
 
     @property
-    def n_coeffs(self) -> int:
+    def n_dct(self) -> int:
         """L of the wrapped predictor."""
-        return self.predictor.n_coeffs
+        return self.predictor.n_dct
 
     @property
     def dim(self) -> int:

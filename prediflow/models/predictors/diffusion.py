@@ -114,7 +114,7 @@ def complete_history(sample_dct: Tensor, obs_dct: Tensor, t_obs: int, n_frames: 
 
 
 def history_projector(
-    n_coeffs: int,
+    n_dct: int,
     t_obs: int,
     n_frames: int,
     dtype: torch.dtype = torch.float32,
@@ -129,7 +129,7 @@ def history_projector(
     Returns:
         (L, L) projector.
     """
-    mat = dct_matrix(n_frames, n_coeffs, dtype=torch.float64, device=device)  # (L, T)
+    mat = dct_matrix(n_frames, n_dct, dtype=torch.float64, device=device)  # (L, T)
     proj = mat[:, :t_obs] @ mat[:, :t_obs].T  # (L, L)
     return proj.to(dtype)
 

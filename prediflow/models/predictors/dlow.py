@@ -193,7 +193,7 @@ class DLow(Predictor):
     ``n < nk`` only the first ``n`` heads are used; train with ``nk = n``).
 
     Args:
-        t_obs, t_pred, n_joints, n_coeffs: window sizes (see :class:`Predictor`).
+        t_obs, t_pred, n_joints, n_dct: window sizes (see :class:`Predictor`).
         nk: codes per observation of the mapping (50 in the anchor).
         nz: VAE latent size.
         rnn_dim: GRU hidden size (VAE and mapping).
@@ -209,7 +209,7 @@ class DLow(Predictor):
         t_obs: int,
         t_pred: int,
         n_joints: int,
-        n_coeffs: int = 20,
+        n_dct: int = 20,
         data_scale: float = 1.0,
         nk: int = 50,
         nz: int = 128,
@@ -225,7 +225,7 @@ class DLow(Predictor):
         lambda_recon: float = 2.0,
         stage: str = "vae",
     ) -> None:
-        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
+        super().__init__(t_obs, t_pred, n_joints, n_dct, data_scale)
         self.vae = MotionVAE(self.dim, t_pred, nz, rnn_dim, enc_hidden, dec_hidden)
         self.mapping = DLowMapping(self.dim, nz, nk, rnn_dim, map_hidden)
         self.nk, self.nz = nk, nz

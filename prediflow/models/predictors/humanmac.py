@@ -81,7 +81,7 @@ class HumanMACNet(nn.Module):
 
     Args:
         dim: D = 3J.
-        n_coeffs: L DCT coefficients.
+        n_dct: L DCT coefficients.
         latent: H, the token size.
         depth: number of blocks.
         n_heads: attention heads.
@@ -92,7 +92,7 @@ class HumanMACNet(nn.Module):
     def __init__(
         self,
         dim: int,
-        n_coeffs: int = 20,
+        n_dct: int = 20,
         latent: int = 512,
         depth: int = 8,
         n_heads: int = 8,
@@ -101,11 +101,11 @@ class HumanMACNet(nn.Module):
     ) -> None:
         super().__init__()
         self.dim = dim
-        self.n_coeffs = n_coeffs
+        self.n_dct = n_dct
         self.time_embed = TimestepEmbedding(latent)
-        self.cond_embed = nn.Linear(n_coeffs * dim, latent)
+        self.cond_embed = nn.Linear(n_dct * dim, latent)
         self.joint_embed = nn.Linear(dim, latent)
-        self.pos_embed = nn.Parameter(torch.randn(n_coeffs, latent))
+        self.pos_embed = nn.Parameter(torch.randn(n_dct, latent))
         self.blocks = nn.ModuleList(
             HumanMACBlock(latent, n_heads, ff_dim, dropout) for _ in range(depth)
         )
@@ -163,7 +163,7 @@ class HumanMAC(DiffusionPredictor):
     """HumanMAC predictor: :class:`HumanMACNet` + cosine DDPM, DDIM + mask completion.
 
     Args:
-        t_obs, t_pred, n_joints, n_coeffs: window sizes (see :class:`Predictor`).
+        t_obs, t_pred, n_joints, n_dct: window sizes (see :class:`Predictor`).
         latent, depth, n_heads, ff_dim, dropout: see :class:`HumanMACNet`.
         noise_steps: diffusion steps (1000).
         ddim_steps: DDIM steps of ``sample`` (100).
@@ -177,7 +177,7 @@ class HumanMAC(DiffusionPredictor):
         t_obs: int,
         t_pred: int,
         n_joints: int,
-        n_coeffs: int = 20,
+        n_dct: int = 20,
         latent: int = 512,
         depth: int = 8,
         n_heads: int = 8,
@@ -190,13 +190,13 @@ class HumanMAC(DiffusionPredictor):
         prediction: str = "eps",
         grid_frac: float = 0.0,
     ) -> None:
-        net = HumanMACNet(3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout)
+        net = HumanMACNet(3 * n_joints, n_dct, latent, depth, n_heads, ff_dim, dropout)
         super().__init__(
             net,
             t_obs,
             t_pred,
             n_joints,
-            n_coeffs,
+            n_dct,
             noise_steps,
             ddim_steps,
             p_uncond,

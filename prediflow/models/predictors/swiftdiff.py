@@ -73,7 +73,7 @@ class MotionMLP(nn.Module):
 
     Args:
         dim: D = 3J.
-        n_coeffs: L DCT coefficients.
+        n_dct: L DCT coefficients.
         latent: H channels.
         depth: number of mixer blocks.
         dropout: dropout probability.
@@ -84,7 +84,7 @@ class MotionMLP(nn.Module):
     def __init__(
         self,
         dim: int,
-        n_coeffs: int = 20,
+        n_dct: int = 20,
         latent: int = 896,
         depth: int = 16,
         dropout: float = 0.2,
@@ -94,12 +94,12 @@ class MotionMLP(nn.Module):
         super().__init__()
         self.eps_skip = eps_skip
         self.dim = dim
-        self.n_coeffs = n_coeffs
+        self.n_dct = n_dct
         self.latent = latent
-        self.cond_embed = nn.Linear(n_coeffs * dim, latent)
+        self.cond_embed = nn.Linear(n_dct * dim, latent)
         self.joint_embed = nn.Linear(dim, latent)
         self.blocks = nn.ModuleList(
-            MixerBlock(n_coeffs + 1, latent, dropout, se_reduction) for _ in range(depth)
+            MixerBlock(n_dct + 1, latent, dropout, se_reduction) for _ in range(depth)
         )
         self.out = nn.Linear(latent, dim)
         self.initialize_weights()
@@ -147,7 +147,7 @@ class SwiftDiff(Predictor):
     """One-step SwiftDiff predictor (:class:`MotionMLP` + the cosine schedule's t* formula).
 
     Args:
-        t_obs, t_pred, n_joints, n_coeffs: window sizes (see :class:`Predictor`).
+        t_obs, t_pred, n_joints, n_dct: window sizes (see :class:`Predictor`).
         latent, depth, dropout, se_reduction: see :class:`MotionMLP`.
         noise_steps: diffusion steps of the schedule (1000).
         ddim_steps: DDIM schedule whose last timestep is t* (50 -> 981, AMASS setting).
@@ -161,7 +161,7 @@ class SwiftDiff(Predictor):
         t_obs: int,
         t_pred: int,
         n_joints: int,
-        n_coeffs: int = 20,
+        n_dct: int = 20,
         data_scale: float = 1.0,
         latent: int = 896,
         depth: int = 16,
@@ -172,12 +172,10 @@ class SwiftDiff(Predictor):
         loss_mode: str = "x0",
         eps_skip: bool = False,
     ) -> None:
-        super().__init__(t_obs, t_pred, n_joints, n_coeffs, data_scale)
+        super().__init__(t_obs, t_pred, n_joints, n_dct, data_scale)
         if loss_mode not in {"x0", "eps"}:
             raise ValueError(f"loss_mode must be 'x0' or 'eps', got {loss_mode!r}")
-        self.net = MotionMLP(
-            3 * n_joints, n_coeffs, latent, depth, dropout, se_reduction, eps_skip
-        )
+        self.net = MotionMLP(3 * n_joints, n_dct, latent, depth, dropout, se_reduction, eps_skip)
         self.diffusion = GaussianDiffusion(noise_steps, ddim_steps)
         self.t_star = self.diffusion.last_timestep(ddim_steps)
         self.loss_mode = loss_mode

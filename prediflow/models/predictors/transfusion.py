@@ -29,7 +29,7 @@ class TransFusionNet(nn.Module):
 
     Args:
         dim: D = 3J features per coefficient.
-        n_coeffs: L DCT coefficients.
+        n_dct: L DCT coefficients.
         latent: H, the token size.
         depth: SE-Transformer blocks (odd).
         n_heads: attention heads.
@@ -41,7 +41,7 @@ class TransFusionNet(nn.Module):
     def __init__(
         self,
         dim: int,
-        n_coeffs: int = 20,
+        n_dct: int = 20,
         latent: int = 512,
         depth: int = 13,
         n_heads: int = 8,
@@ -51,13 +51,13 @@ class TransFusionNet(nn.Module):
     ) -> None:
         super().__init__()
         self.dim = dim
-        self.n_coeffs = n_coeffs
+        self.n_dct = n_dct
         self.time_embed = TimestepEmbedding(latent)
-        self.cond_embed = nn.Linear(n_coeffs * dim, latent)
+        self.cond_embed = nn.Linear(n_dct * dim, latent)
         self.joint_embed = nn.Linear(dim, latent)
-        self.pos_embed = nn.Parameter(torch.randn(n_coeffs + 1, latent))
+        self.pos_embed = nn.Parameter(torch.randn(n_dct + 1, latent))
         self.transformer = SETransformer(
-            n_coeffs + 1, latent, depth, n_heads, ff_dim, dropout, se_reduction
+            n_dct + 1, latent, depth, n_heads, ff_dim, dropout, se_reduction
         )
         self.out = nn.Linear(latent, dim)
         self.initialize_weights()
@@ -104,7 +104,7 @@ class TransFusion(DiffusionPredictor):
     one-step teacher). ``loss`` is the epsilon loss (:meth:`DiffusionPredictor.loss`).
 
     Args:
-        t_obs, t_pred, n_joints, n_coeffs: window sizes (see :class:`Predictor`).
+        t_obs, t_pred, n_joints, n_dct: window sizes (see :class:`Predictor`).
         latent, depth, n_heads, ff_dim, dropout, se_reduction: see :class:`TransFusionNet`.
         noise_steps: diffusion steps (1000).
         ddim_steps: DDIM steps of ``sample`` (100).
@@ -120,7 +120,7 @@ class TransFusion(DiffusionPredictor):
         t_obs: int,
         t_pred: int,
         n_joints: int,
-        n_coeffs: int = 20,
+        n_dct: int = 20,
         latent: int = 512,
         depth: int = 13,
         n_heads: int = 8,
@@ -137,14 +137,14 @@ class TransFusion(DiffusionPredictor):
         one_step_ddim_steps: int = 50,
     ) -> None:
         net = TransFusionNet(
-            3 * n_joints, n_coeffs, latent, depth, n_heads, ff_dim, dropout, se_reduction
+            3 * n_joints, n_dct, latent, depth, n_heads, ff_dim, dropout, se_reduction
         )
         super().__init__(
             net,
             t_obs,
             t_pred,
             n_joints,
-            n_coeffs,
+            n_dct,
             noise_steps,
             ddim_steps,
             p_uncond,

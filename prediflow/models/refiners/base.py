@@ -67,7 +67,7 @@ class InteractionSETransformerNet(nn.Module):
     float32 parameters and inputs the casts are no-ops.
 
     Args:
-        n_coeffs: L, DCT coefficients per sequence.
+        n_dct: L, DCT coefficients per sequence.
         dim: D = 3J, human coordinates.
         robot_dim: Dr = 3K robot coordinates, or None for no robot conditioning (plain blocks).
         latent: token size.
@@ -82,7 +82,7 @@ class InteractionSETransformerNet(nn.Module):
 
     def __init__(
         self,
-        n_coeffs: int,
+        n_dct: int,
         dim: int,
         robot_dim: int | None,
         latent: int = 512,
@@ -95,20 +95,20 @@ class InteractionSETransformerNet(nn.Module):
         use_time: bool = True,
     ) -> None:
         super().__init__()
-        self.n_coeffs, self.dim, self.robot_dim = n_coeffs, dim, robot_dim
+        self.n_dct, self.dim, self.robot_dim = n_dct, dim, robot_dim
         self.use_time = use_time
         self.coeff_embed = nn.Linear(dim, latent)
-        self.hist_embed = nn.Linear(n_coeffs * dim, latent)
-        self.init_embed = nn.Linear(n_coeffs * dim, latent)
+        self.hist_embed = nn.Linear(n_dct * dim, latent)
+        self.init_embed = nn.Linear(n_dct * dim, latent)
         self.time_embed = TimestepEmbedding(latent, t_scale) if use_time else None
         self.robot_embed = None
         if robot_dim is not None:
             self.robot_embed = nn.Sequential(
-                nn.Linear(n_coeffs * robot_dim, latent), nn.SiLU(), nn.Linear(latent, latent)
+                nn.Linear(n_dct * robot_dim, latent), nn.SiLU(), nn.Linear(latent, latent)
             )
-        self.pos_embed = nn.Parameter(torch.empty(n_coeffs + 2, latent))
+        self.pos_embed = nn.Parameter(torch.empty(n_dct + 2, latent))
         self.transformer = SETransformer(
-            n_coeffs + 2,
+            n_dct + 2,
             latent,
             depth,
             n_heads,
@@ -211,16 +211,16 @@ class Refiner(nn.Module, ABC):
     Subclasses implement :meth:`_loss` and :meth:`_sample_residuals`.
 
     Args:
-        n_coeffs: L, DCT coefficients per sequence.
+        n_dct: L, DCT coefficients per sequence.
         dim: D = 3J, human coordinates.
         robot_dim: Dr = 3K robot coordinates, or None for a refiner without robot conditioning.
     """
 
-    def __init__(self, n_coeffs: int, dim: int, robot_dim: int | None) -> None:
+    def __init__(self, n_dct: int, dim: int, robot_dim: int | None) -> None:
         super().__init__()
         if robot_dim is not None and robot_dim < 1:
             raise ValueError(f"robot_dim must be positive or None, got {robot_dim}")
-        self.n_coeffs, self.dim, self.robot_dim = n_coeffs, dim, robot_dim
+        self.n_dct, self.dim, self.robot_dim = n_dct, dim, robot_dim
         # NaN means "never set"; persistent so that alpha travels with the checkpoint.
         self.register_buffer("alpha", torch.tensor(float("nan")))
 
@@ -246,7 +246,7 @@ class Refiner(nn.Module, ABC):
 
     # ------------------------------------------------------------------------ validation
     def _check_conditions(self, cond_h: Tensor, cond_r: Tensor | None) -> None:
-        L, D, Dr = self.n_coeffs, self.dim, self.robot_dim
+        L, D, Dr = self.n_dct, self.dim, self.robot_dim
         if cond_h.dim() != 3 or cond_h.shape[1:] != (L, D):
             raise ValueError(f"cond_h must be (B, {L}, {D}), got {tuple(cond_h.shape)}")
         if Dr is None and cond_r is not None:
@@ -262,7 +262,7 @@ class Refiner(nn.Module, ABC):
                 )
 
     def _check_y(self, name: str, y: Tensor, lead: tuple[int, ...]) -> None:
-        want = (*lead, self.n_coeffs, self.dim)
+        want = (*lead, self.n_dct, self.dim)
         if tuple(y.shape) != want:
             raise ValueError(f"{name} must have shape {want}, got {tuple(y.shape)}")
 
@@ -320,7 +320,7 @@ class Refiner(nn.Module, ABC):
         self._check_y("y_init", y_init, (cond_h.shape[0], N))
         alpha = self._checked_alpha()
         with torch.inference_mode():
-            flat = y_init.reshape(B * N, self.n_coeffs, self.dim)  # (B N, L, D)
+            flat = y_init.reshape(B * N, self.n_dct, self.dim)  # (B N, L, D)
             h = cond_h.repeat_interleave(N, dim=0)  # (B N, L, D)
             r = None if cond_r is None else cond_r.repeat_interleave(N, dim=0)  # (B N, L, Dr)
             res = self._sample_residuals(flat, h, r, m, alpha, generator)  # (B N, M', L, D)
@@ -362,7 +362,7 @@ class Refiner(nn.Module, ABC):
                 return y_init + res.mean(dim=2)  # (B, N, L, D)
             B, N, M = res.shape[:3]
             out = y_init[:, :, None] + res  # (B, N, M', L, D)
-            return out.reshape(B, N * M, self.n_coeffs, self.dim)  # (B, N M', L, D)
+            return out.reshape(B, N * M, self.n_dct, self.dim)  # (B, N M', L, D)
 
     # ------------------------------------------------------------------ subclass hooks
     @abstractmethod

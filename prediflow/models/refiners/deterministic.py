@@ -18,7 +18,7 @@ class DeterministicRefiner(RegressionRefiner):
     initialisation, so ``refine`` returns ``y_init`` exactly.
 
     Args:
-        n_coeffs: L, DCT coefficients.
+        n_dct: L, DCT coefficients.
         dim: D = 3J human coordinates.
         robot_dim: Dr = 3K robot coordinates, or None.
         latent: token size.
@@ -31,7 +31,7 @@ class DeterministicRefiner(RegressionRefiner):
 
     def __init__(
         self,
-        n_coeffs: int,
+        n_dct: int,
         dim: int,
         robot_dim: int | None = None,
         latent: int = 512,
@@ -41,9 +41,9 @@ class DeterministicRefiner(RegressionRefiner):
         dropout: float = 0.2,
         se_reduction: int = 4,
     ) -> None:
-        super().__init__(n_coeffs, dim, robot_dim)
+        super().__init__(n_dct, dim, robot_dim)
         self.net = InteractionSETransformerNet(
-            n_coeffs,
+            n_dct,
             dim,
             robot_dim,
             latent=latent,

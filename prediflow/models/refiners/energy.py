@@ -64,7 +64,7 @@ class EnergyRefiner(Refiner):
       the spread term then pushes the draws apart while the accuracy term pulls them to the truth.
 
     Args:
-        n_coeffs: L, DCT coefficients.
+        n_dct: L, DCT coefficients.
         dim: D = 3J human coordinates.
         robot_dim: Dr = 3K robot coordinates, or None (no robot AdaLN).
         latent, depth, n_heads, ff_dim, dropout, se_reduction: the SE-Transformer's size.
@@ -73,7 +73,7 @@ class EnergyRefiner(Refiner):
 
     def __init__(
         self,
-        n_coeffs: int,
+        n_dct: int,
         dim: int,
         robot_dim: int | None = None,
         latent: int = 512,
@@ -84,12 +84,12 @@ class EnergyRefiner(Refiner):
         se_reduction: int = 4,
         n_draws: int = 4,
     ) -> None:
-        super().__init__(n_coeffs, dim, robot_dim)
+        super().__init__(n_dct, dim, robot_dim)
         if not isinstance(n_draws, int) or n_draws < 2:
             raise ValueError(f"n_draws must be an int >= 2, got {n_draws!r}")
         self.n_draws = n_draws
         self.net = InteractionSETransformerNet(
-            n_coeffs,
+            n_dct,
             dim,
             robot_dim,
             latent=latent,

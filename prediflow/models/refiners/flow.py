@@ -45,7 +45,7 @@ class FlowRefiner(Refiner):
     residuals are ``Y_0 / alpha`` (pure scaled noise).
 
     Args:
-        n_coeffs: L, DCT coefficients.
+        n_dct: L, DCT coefficients.
         dim: D = 3J human coordinates.
         robot_dim: Dr = 3K robot coordinates, or None ("Stochastic Refiner", no robot AdaLN).
         latent: token size (paper 512).
@@ -67,7 +67,7 @@ class FlowRefiner(Refiner):
 
     def __init__(
         self,
-        n_coeffs: int,
+        n_dct: int,
         dim: int,
         robot_dim: int | None = None,
         latent: int = 512,
@@ -82,7 +82,7 @@ class FlowRefiner(Refiner):
         param: str = "velocity",
         grid_frac: float = 0.0,
     ) -> None:
-        super().__init__(n_coeffs, dim, robot_dim)
+        super().__init__(n_dct, dim, robot_dim)
         if param not in ("velocity", "data"):
             raise ValueError(f"param must be 'velocity' or 'data', got {param!r}")
         self.param = param
@@ -95,7 +95,7 @@ class FlowRefiner(Refiner):
             raise ValueError(f"grid_frac must be in [0, 1], got {grid_frac!r}")
         self.grid_frac = float(grid_frac)
         self.net = InteractionSETransformerNet(
-            n_coeffs,
+            n_dct,
             dim,
             robot_dim,
             latent=latent,

@@ -85,7 +85,7 @@ class GCNRefiner(RegressionRefiner):
     ``m`` is ignored (S = N for both aggregations). Call ``eval()`` before refining (BatchNorm).
 
     Args:
-        n_coeffs: L, DCT coefficients.
+        n_dct: L, DCT coefficients.
         dim: D = 3J human coordinates.
         robot_dim: Dr = 3K robot coordinates, or None.
         hidden: hidden features per node (paper/LTD 256).
@@ -97,7 +97,7 @@ class GCNRefiner(RegressionRefiner):
 
     def __init__(
         self,
-        n_coeffs: int,
+        n_dct: int,
         dim: int,
         robot_dim: int | None = None,
         hidden: int = 256,
@@ -106,16 +106,16 @@ class GCNRefiner(RegressionRefiner):
         use_history: bool = True,
         gamma: float = 1.0,
     ) -> None:
-        super().__init__(n_coeffs, dim, robot_dim)
+        super().__init__(n_dct, dim, robot_dim)
         self.use_history = use_history
         n_nodes = dim + (robot_dim or 0)
-        in_features = n_coeffs * (2 if use_history else 1)
+        in_features = n_dct * (2 if use_history else 1)
         self.gc_in = GraphConvolution(in_features, hidden, n_nodes)
         self.bn_in = nn.BatchNorm1d(n_nodes * hidden)
         self.act = nn.Tanh()
         self.drop = nn.Dropout(dropout)
         self.blocks = nn.ModuleList(GCBlock(hidden, n_nodes, dropout) for _ in range(num_stage))
-        self.gc_out = GraphConvolution(hidden, n_coeffs, n_nodes)
+        self.gc_out = GraphConvolution(hidden, n_dct, n_nodes)
         self.gamma = nn.Parameter(torch.tensor(float(gamma)))
         self.initialize_weights()
 

@@ -71,7 +71,7 @@ class MeanFlowRefiner(FlowRefiner):
     At initialisation the output head is zero: ``u = 0`` and the residuals are ``Y_0 / alpha``.
 
     Args:
-        n_coeffs, dim, robot_dim, latent, depth, n_heads, ff_dim, dropout, se_reduction,
+        n_dct, dim, robot_dim, latent, depth, n_heads, ff_dim, dropout, se_reduction,
             t_scale: as :class:`FlowRefiner` (``t_scale`` also scales the interval's embedding).
         n_steps: sampling intervals at inference, in [1, 1000] (default 1).
         equal_frac: share of training pairs with ``r = t`` (paper 0.75).
@@ -85,7 +85,7 @@ class MeanFlowRefiner(FlowRefiner):
 
     def __init__(
         self,
-        n_coeffs: int,
+        n_dct: int,
         dim: int,
         robot_dim: int | None = None,
         latent: int = 512,
@@ -104,7 +104,7 @@ class MeanFlowRefiner(FlowRefiner):
         adaptive_c: float = 1e-3,
     ) -> None:
         super().__init__(
-            n_coeffs,
+            n_dct,
             dim,
             robot_dim,
             latent=latent,
