@@ -95,7 +95,7 @@ class PrediFlow(nn.Module):
 
     Args:
         predictor: a predictor with ``sample(cond (B, L, D), n) -> (B, N, L, D)`` (frozen).
-        refiner: a refiner with ``refine(...)`` (CONTRACTS.md) or ``None``.
+        refiner: a refiner with ``refine(...)`` (docs/CONTRACTS.md) or ``None``.
         t_obs: T_o observed frames.
         t_pred: T_p predicted frames.
         n_dct: L DCT coefficients kept.

@@ -1,4 +1,4 @@
-"""Shared fixtures: the TINY run configuration (STYLE.md §7) composed in-process."""
+"""Shared fixtures: the tiny run configuration (experiment=tiny), composed in-process."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-# Microsecond-resolution run dirs so parallel launches never collide (STYLE.md §8).
+# Microsecond-resolution run dirs so parallel launches never collide.
 run:
   dir: outputs/${task_name}/${now:%Y-%m-%d_%H-%M-%S-%f}
 sweep:

@@ -86,7 +86,7 @@ def observation_dct(obs: Tensor, dct: Tensor) -> Tensor:
 
     The T_o observed frames are padded to the window's T frames by repeating the last one
     (:func:`~prediflow.ops.padding.pad_last_frame`), then the first L coefficients are kept:
-    ``C = D_L @ pad(obs)`` (ANCHORS.md §0.2).
+    ``C = D_L @ pad(obs)`` (docs/design.md §4).
 
     Args:
         obs: (..., T_o, D) observed frames, T_o <= T.
