@@ -82,8 +82,58 @@ def _name(d: StudyDirection) -> str:
     return "minimize" if d == StudyDirection.MINIMIZE else "maximize"
 
 
-def open_study(settings: dict[str, Any]) -> Study:
-    """Create or load the study, check its directions, re-queue interrupted trials, seed."""
+GRID_SAMPLER = "hydra_plugins.prediflow_optuna_sweeper._study.AskTellGridSampler"
+
+
+class AskTellGridSampler(optuna.samplers.GridSampler):
+    """Optuna's grid sampler for an ask-and-tell loop.
+
+    Optuna's ``GridSampler.after_trial`` calls ``study.stop()`` when the grid is used up, which
+    only works inside ``study.optimize`` and raises from ``study.tell``. This sweeper does not use
+    ``optimize``: it counts trials itself and refuses more of them than the grid has points
+    (:func:`run_study`). So the stop is left out.
+    """
+
+    def after_trial(
+        self,
+        study: Study,
+        trial: FrozenTrial,
+        state: TrialState,
+        values: Sequence[float] | None,
+    ) -> None:
+        """Nothing: the sweeper, not ``study.stop()``, ends the loop."""
+
+
+def grid_of(space: dict[str, BaseDistribution]) -> dict[str, list[Any]]:
+    """The ``search_space`` of a grid sampler: each parameter's choices.
+
+    Raises:
+        ValueError: naming a parameter that is not a ``choice`` (a grid needs finite values).
+    """
+    grid = {}
+    for name, dist in space.items():
+        if not isinstance(dist, CategoricalDistribution):
+            raise ValueError(
+                f"hydra.sweeper.params {name}: the grid sampler needs a choice(...) of values, "
+                f"got {dist}"
+            )
+        grid[name] = list(dist.choices)
+    return grid
+
+
+def grid_size(grid: dict[str, list[Any]]) -> int:
+    """The number of points of a grid: the product of its parameters' choice counts."""
+    return math.prod(len(values) for values in grid.values())
+
+
+def open_study(
+    settings: dict[str, Any], space: dict[str, BaseDistribution] | None = None
+) -> Study:
+    """Create or load the study, check its directions, re-queue interrupted trials, seed.
+
+    ``space`` (the sweep's distributions) is needed by the grid sampler only, whose
+    ``search_space`` it becomes (:func:`grid_of`).
+    """
     storage = make_storage(settings["storage"])
     name = settings["study_name"]
     if storage is not None and not name:
@@ -98,18 +148,26 @@ def open_study(settings: dict[str, Any]) -> Study:
             f"study {name!r} in {settings['storage']} has directions {stored}, "
             f"hydra.sweeper.direction asks for {directions}"
         )
+    sampler_cfg = settings["sampler"]
+    grid = sampler_cfg is not None and sampler_cfg.get("_target_") == GRID_SAMPLER
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         log.warning("trial %d was left running by an interrupted sweep: re-queueing", t.number)
         study.tell(t.number, state=TrialState.FAIL)
         study.enqueue_trial(dict(t.params), user_attrs={"retry_of": t.number})
-    sampler_cfg = settings["sampler"]
     if sampler_cfg is not None:
         # null keys take Optuna's own default (it changed between Optuna 4 and 5).
         if OmegaConf.is_config(sampler_cfg):
             sampler_cfg = OmegaConf.to_container(sampler_cfg, resolve=True)
         kwargs = {k: v for k, v in dict(sampler_cfg).items() if v is not None}
-        if "seed" in kwargs:
+        # Not the grid's seed: it fixes the order of the grid's points, which the stored
+        # trials' grid ids index, so it must stay the same when a study resumes.
+        if "seed" in kwargs and not grid:
             kwargs["seed"] = int(kwargs["seed"]) + len(study.trials)
+        if kwargs.get("_target_") == GRID_SAMPLER:
+            if space is None:
+                raise ValueError("the grid sampler needs the sweep's params to know its grid")
+            kwargs["search_space"] = grid_of(space)
+            kwargs["_convert_"] = "all"  # plain lists, not ListConfig
         study.sampler = instantiate(kwargs)
     return study
 
@@ -230,8 +288,15 @@ def run_study(sweeper: Any, arguments: list[str]) -> list[Sequence[JobReturn]]:
     sweep_dir.mkdir(parents=True, exist_ok=True)
     OmegaConf.save(config, sweep_dir / "multirun.yaml")
 
-    study = open_study(settings)
+    study = open_study(settings, space)
     check_space(study, space)
+    if isinstance(study.sampler, AskTellGridSampler):
+        points = grid_size(grid_of(space))
+        if n_trials > points:
+            raise ValueError(
+                f"hydra.sweeper.n_trials={n_trials} is more than the grid's {points} points "
+                "(each is run once)"
+            )
     n_obj = len(study.directions)
     done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
     todo = max(0, n_trials - done)

@@ -1,4 +1,4 @@
-"""Config nodes: ``hydra/sweeper: optuna`` and ``hydra/sweeper/sampler: tpe`` or ``random``.
+"""Config nodes: ``hydra/sweeper: optuna``; ``hydra/sweeper/sampler: tpe``, ``random``, ``grid``.
 
 Structured configs, so a misspelt ``hydra.sweeper.*`` key fails when the config is composed.
 Sampler keys left ``null`` are not passed to the sampler, which then uses Optuna's own default
@@ -37,6 +37,18 @@ class RandomSamplerConf:
 
 
 @dataclass
+class GridSamplerConf:
+    """Optuna's ``GridSampler`` without its ``study.stop()``: each ``choice`` point once.
+
+    The grid is the sweep's own ``params`` (each must be a ``choice``); the sweeper fills
+    ``search_space`` from them, so it is not set here. ``seed`` shuffles the visiting order.
+    """
+
+    _target_: str = "hydra_plugins.prediflow_optuna_sweeper._study.AskTellGridSampler"
+    seed: int | None = None
+
+
+@dataclass
 class OptunaSweeperConf:
     """``hydra.sweeper`` of ``hydra/sweeper=optuna``.
 
@@ -71,3 +83,4 @@ cs = ConfigStore.instance()
 cs.store(group="hydra/sweeper", name="optuna", node=OptunaSweeperConf, provider=PROVIDER)
 cs.store(group="hydra/sweeper/sampler", name="tpe", node=TPESamplerConf, provider=PROVIDER)
 cs.store(group="hydra/sweeper/sampler", name="random", node=RandomSamplerConf, provider=PROVIDER)
+cs.store(group="hydra/sweeper/sampler", name="grid", node=GridSamplerConf, provider=PROVIDER)

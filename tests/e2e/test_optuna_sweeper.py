@@ -89,8 +89,14 @@ def _app(tmp: Path) -> Path:
     app = tmp / "app"
     app.mkdir(exist_ok=True)
     (app / "app.py").write_text(APP)
-    (app / "config.yaml").write_text(CONFIG)
+    if not (app / "config.yaml").exists():  # a test may have written its own first
+        (app / "config.yaml").write_text(CONFIG)
     return app / "app.py"
+
+
+def _own_config(tmp: Path, text: str) -> None:
+    (tmp / "app").mkdir(exist_ok=True)
+    (tmp / "app" / "config.yaml").write_text(text)
 
 
 def _cmd(tmp: Path, storage: str, *extra: str) -> list[str]:
@@ -413,3 +419,43 @@ def test_batches_of_n_jobs_and_failed_trials(tmp_path: Path) -> None:
     res = OmegaConf.load(tmp_path / "sweep" / "optimization_results.yaml")
     complete = [t.value for t in study.trials if t.state == TrialState.COMPLETE]
     assert res.n_complete == len(complete) == 7 and res.best_value == min(complete)
+
+
+# The toy config with the grid sampler, whose only key is its seed.
+GRID_CONFIG = CONFIG.replace("      n_startup_trials: 2\n", "").replace(
+    "override hydra/sweeper: optuna",
+    "override hydra/sweeper: optuna\n  - override hydra/sweeper/sampler: grid",
+)
+GRID = [
+    "x=choice(1.0, 10.0)",  # the command line's sweeps win over hydra.sweeper.params
+    "d=choice(1, 3)",
+    "hydra.sweeper.n_trials=4",
+]
+
+
+def _points(study: optuna.Study) -> list[tuple]:
+    done = [t for t in study.trials if t.state == TrialState.COMPLETE]
+    return sorted((t.params["x"], t.params["d"]) for t in done)
+
+
+def test_grid_sampler_runs_every_point_once_and_resumes_after_a_kill(tmp_path: Path) -> None:
+    storage = f"sqlite:///{tmp_path / 'grid.db'}"
+    _own_config(tmp_path, GRID_CONFIG)
+    _killed_sweep(tmp_path, storage, 2, *GRID)
+    assert _states(_study(storage)) == ["COMPLETE", "COMPLETE", "RUNNING"]
+    _sweep(tmp_path, storage, *GRID)
+    study = _study(storage)
+    assert _points(study) == [(1.0, 1), (1.0, 3), (10.0, 1), (10.0, 3)]
+    assert _states(study).count("COMPLETE") == 4 and _calls(tmp_path) == 3 + 2
+
+
+def test_grid_sampler_refuses_intervals_and_more_trials_than_points(tmp_path: Path) -> None:
+    storage = f"sqlite:///{tmp_path / 'grid.db'}"
+    _own_config(tmp_path, GRID_CONFIG)
+    cmd = _cmd(tmp_path, storage, *GRID[:-1], "hydra.sweeper.n_trials=5")
+    proc = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "n_trials=5 is more than the grid's 4 points" in proc.stderr
+    cmd = _cmd(tmp_path, storage, "hydra.sweeper.n_trials=2")
+    proc = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    assert "params x: the grid sampler needs a choice(...)" in proc.stderr

@@ -27,6 +27,11 @@ RUNS: dict[tuple[str, str], tuple[str, list[str], set[str]]] = {
         ["experiment=cpu"],
         {"optim.alpha_scale", "size.refiner.depth"},
     ),
+    ("hparams_search", "alpha_depth_grid"): (
+        "train",
+        ["experiment=cpu"],
+        {"optim.alpha_scale", "size.refiner.depth"},
+    ),
     ("hparams_search", "swiftdiff_optuna"): (
         "pretrain",
         ["experiment=cpu"],
