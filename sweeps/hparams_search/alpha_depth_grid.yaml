@@ -12,6 +12,14 @@ defaults:
 
 optimized_metric: val/ade_median
 
+# Every point trains the same 32 epochs (1024 steps), the budget in which this refiner reaches
+# its plateau at the CPU recipe (docs/results.md, stop 15: +0.9 % over the last quarter), with no
+# early stop, so the points compare at one budget; each run's metrics.json still records its
+# plateau verdict (convergence).
+trainer:
+  max_epochs: 32
+plateau_stop: null
+
 hydra:
   mode: MULTIRUN
   sweeper:
