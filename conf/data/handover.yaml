@@ -10,8 +10,16 @@ source:
   fps: ${..fps}
   split_fractions: [0.7, 0.15, 0.15]
   seed: 0
-  # Also read the out-of-distribution motion_variation_* files (split like the normal ones).
+  # Also read the out-of-distribution motion_variation_* files.
   include_variation: false
+  # Where those go: mixed (split like the normal ones) or ood (all in the ood split, evaluated
+  # with eval.splits=[val,test,ood], never trained on).
+  variation_split: mixed
+  # Label every frame approach / transfer / retreat (events: per-phase metrics group/<phase>/...);
+  # transfer = the frames within phase_window_seconds of the moment the object changes hands
+  # (docs/data.md, "Handover phases"). These three keys at these values change no cache key.
+  phases: false
+  phase_window_seconds: 0.5
 cache_dir: ${paths.cache_dir}/data
 fps: 60.0
 obs_seconds: 0.5

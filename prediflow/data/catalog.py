@@ -6,7 +6,9 @@ or one of the readers in :mod:`prediflow.data.readers`). The trials are cached i
 (:func:`source_key`) hashes :data:`CACHE_VERSION`, the source's declared version
 (:func:`source_version`) and the source config: a changed config or a bumped version never reads
 a stale cache, an edited docstring or refactored reader keeps it, and scripts, notebooks and
-training all see the same trials. A source that moved keeps its first dotted path in the key
+training all see the same trials. An option added to a source later is left out of the key
+while it has the value that reproduces the older output (:func:`neutral_options`), so adding it
+to a data config changes no key. A source that moved keeps its first dotted path in the key
 (:data:`MOVED_SOURCES`), so caches and model files written before the move still match.
 
 The cache heals itself: every file of a cache folder has its sha256 in ``checksums.json``
@@ -133,21 +135,56 @@ def source_version(target: str) -> int | str | None:
     return version
 
 
+def neutral_options(target: str) -> dict[str, Any]:
+    """Options of a source that are left out of its key while they have these values.
+
+    A source module declares ``SOURCE_NEUTRAL_OPTIONS = {<callable name>: {option: value}}`` for
+    options added after its caches existed, each with the value that gives the output the
+    source had before the option: at that value the option changes nothing, so the key (and the
+    data signature of model files) stays the one of configs without it.
+
+    Args:
+        target: the dotted ``_target_`` path (a moved one is looked up at its current path).
+
+    Returns:
+        ``{option: neutral value}``; empty when none are declared or the module cannot be
+        imported.
+    """
+    module_name, _, name = current_target(target).rpartition(".")
+    try:
+        module = importlib.import_module(module_name)
+    except (ImportError, ValueError):
+        return {}
+    declared = getattr(module, "SOURCE_NEUTRAL_OPTIONS", None)
+    options = declared.get(name) if isinstance(declared, dict) else None
+    return dict(options) if isinstance(options, dict) else {}
+
+
 def source_key(source: Any) -> str:
     """Stable short hash of the cache version, the source's declared version and its config.
 
     The ``_target_`` is hashed as its :func:`key_target`, so an old and a new path of a moved
-    source (:data:`MOVED_SOURCES`) give one key, the key it had before the move.
+    source (:data:`MOVED_SOURCES`) give one key, the key it had before the move. Options at
+    their :func:`neutral_options` value are not hashed.
     """
     source = _plain(source)
     target = str(source.get("_target_", "")) if isinstance(source, dict) else ""
     if isinstance(source, dict) and "_target_" in source:
+        neutral = neutral_options(target)
+        source = {k: v for k, v in source.items() if not (k in neutral and _same(v, neutral[k]))}
         source = {**source, "_target_": key_target(target)}
     blob = json.dumps(
         {"v": CACHE_VERSION, "source_version": source_version(target), "source": source},
         sort_keys=True,
     )
     return hashlib.sha1(blob.encode()).hexdigest()[:12]
+
+
+def _same(value: Any, neutral: Any) -> bool:
+    """``value == neutral``, keeping booleans apart from numbers (``0`` is not ``False``)."""
+    if isinstance(value, bool) or isinstance(neutral, bool):
+        return type(value) is type(neutral) and value == neutral
+    return value == neutral
 
 
 def _instantiate(source: dict) -> list[Trial]:

@@ -2,12 +2,13 @@
 
 Train windows are drawn at random positions each epoch (``samples_per_epoch`` of them, uniform over
 all valid starts of all training trials, reproducible from ``(seed, epoch)``); val/test windows sit
-at a fixed stride; the ``all`` split serves every trial's fixed-stride windows, whatever its split
-(for evaluating a model on another folder). A window never straddles two trials. Augmentation
-(rotation about the robot base's vertical axis and x/y mirroring, human and robot together) is
-applied to training batches only. The multimodal ground truths of val/test are computed once
-and cached next to the trials (checksummed, written atomically under a lock, rebuilt with a
-WARNING if damaged).
+at a fixed stride, and so do the windows of ``ood`` (out-of-distribution trials, when a reader
+marks some: evaluated, never trained on); the ``all`` split serves every trial's fixed-stride
+windows, whatever its split (for evaluating a model on another folder). A window never straddles
+two trials. Augmentation (rotation about the robot base's vertical axis and x/y mirroring, human
+and robot together) is applied to training batches only. The multimodal ground truths of val/test
+are computed once and cached next to the trials (checksummed, written atomically under a lock,
+rebuilt with a WARNING if damaged).
 
 The trials are loaded (or generated) at most once per module, whichever of ``prepare_data``,
 ``setup`` and :meth:`HRCDataModule.signature` comes first.
@@ -31,14 +32,14 @@ from prediflow.data.cachefs import atomic_file, cache_lock
 from prediflow.data.catalog import load_source, source_key
 from prediflow.data.events import window_group
 from prediflow.data.multimodal import multimodal_index
-from prediflow.data.trial import Trial, trials_digest
+from prediflow.data.trial import SPLITS, Trial, missing_split_message, trials_digest
 from prediflow.data.windows import WindowSpec, fixed_windows, random_windows
 from prediflow.ops.transforms import augment
 
 log = logging.getLogger(__name__)
 
 #: Splits served as fixed-stride evaluation windows; ``all`` holds every trial, whatever its split.
-EVAL_SPLITS = ("val", "test", "all")
+EVAL_SPLITS = ("val", "test", "ood", "all")
 
 
 def _mm_digest(flat: np.ndarray, offsets: np.ndarray) -> str:
@@ -153,8 +154,8 @@ class HRCDataModule(L.LightningDataModule):
         batch_size / eval_batch_size / num_workers: loader settings.
         mm_threshold: multimodal-GT radius on the last observed pose (paper: 0.2, strict ``<``).
         augment: probabilities ``p_rotate``, ``p_mirror_x``, ``p_mirror_y`` (train only).
-        max_eval_windows: evaluate on an evenly spaced subset of at most this many val/test
-            windows (``None``: all of them).
+        max_eval_windows: evaluate on an evenly spaced subset of at most this many windows of
+            each evaluation split (``None``: all of them).
         seed: seed of the random training windows and the augmentation.
         required_splits: the splits that must have trials (and, for :data:`EVAL_SPLITS`, one
             full window); ``setup`` raises otherwise. Training needs the default; an
@@ -246,11 +247,11 @@ class HRCDataModule(L.LightningDataModule):
             return
         trials = self.load_trials()
         self._check(trials)
-        for split in ("train", "val", "test"):
+        for split in SPLITS:
             self.trials[split] = [t for t in trials if t.split == split]
         for split in self.required_splits:
             if not self.split_trials(split):
-                raise ValueError(f"dataset {self.name!r} has no {split!r} trials")
+                raise ValueError(missing_split_message(self.name, split))
         for split in EVAL_SPLITS:
             win = fixed_windows(self.split_trials(split), self.spec.total, self.stride)
             if len(win) == 0:
@@ -360,10 +361,10 @@ class HRCDataModule(L.LightningDataModule):
         return WindowDataset(self.trials["train"], win, self.spec.total)
 
     def eval_dataset(self, split: str) -> WindowDataset:
-        """The fixed-stride windows of ``val``, ``test`` or ``all`` (every trial)."""
+        """The fixed-stride windows of ``val``, ``test``, ``ood`` or ``all`` (every trial)."""
         if split not in self.eval_windows:
             raise ValueError(
-                f"dataset {self.name!r} has no {split!r} windows; it serves "
+                f"{missing_split_message(self.name, split, 'windows')}; it serves "
                 f"{sorted(self.eval_windows)}"
             )
         return WindowDataset(self.split_trials(split), self.eval_windows[split], self.spec.total)
@@ -469,7 +470,12 @@ class HRCDataModule(L.LightningDataModule):
         return index
 
     def groups(self, split: str) -> list[str] | None:
-        """Per window of ``split`` its event group (the most interactive predicted event)."""
+        """Per window of ``split`` its event group, from its predicted frames only.
+
+        :func:`~prediflow.data.events.window_group`: the most interactive event covering at
+        least 15 predicted frames, else (labels it does not rank, e.g. the handover phases)
+        the label of most predicted frames.
+        """
         names = self.event_names
         if names is None:
             return None

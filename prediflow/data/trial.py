@@ -30,7 +30,22 @@ import numpy as np
 from prediflow.data.cachefs import atomic_file, atomic_write_text
 
 FORMAT = "prediflow-trials/1"
-SPLITS = ("train", "val", "test")
+#: ``ood``: out-of-distribution trials, evaluated (``eval.splits``), never trained on.
+SPLITS = ("train", "val", "test", "ood")
+
+#: What to do when a split that is asked for has no trials (how to get some).
+SPLIT_HINTS = {
+    "ood": (
+        "the ood split holds the trials a reader marks out-of-distribution, e.g. data=handover "
+        "with data.source.include_variation=true data.source.variation_split=ood"
+    ),
+}
+
+
+def missing_split_message(name: str, split: str, what: str = "trials") -> str:
+    """The error text for a split of dataset ``name`` without ``what`` (with its hint)."""
+    hint = SPLIT_HINTS.get(split)
+    return f"dataset {name!r} has no {split!r} {what}" + (f" ({hint})" if hint else "")
 
 
 @dataclass(frozen=True)
@@ -83,7 +98,7 @@ class Trial:
         skeleton: joint names and parents of ``human``.
         trial_id: unique id within its dataset.
         subject: who was recorded (used to spread people over splits).
-        split: one of ``train``, ``val``, ``test``.
+        split: one of :data:`SPLITS` (``train``, ``val``, ``test``, ``ood``).
         robot_q: optional (T, Q) robot joint angles in radians.
         robot: optional (T, K, 3) robot keypoints (forward kinematics of ``robot_q``) or partner
             keypoints, same frame as ``human``.

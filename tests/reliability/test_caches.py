@@ -33,9 +33,11 @@ from prediflow.data.cachefs import (
 )
 from prediflow.data.catalog import (
     MOVED_SOURCES,
+    compose_data_cfg,
     conf_dir,
     current_target,
     load_source,
+    neutral_options,
     source_key,
     source_version,
 )
@@ -362,6 +364,39 @@ def test_moved_readers_keep_the_keys_they_had(reader: str) -> None:
     assert source_key({"_target_": new, "root": _ROOT}) == key
     assert source_version(old) == source_version(new) == 1
     assert source_key({"_target_": new, "root": "other/folder"}) != key
+
+
+# Keys of the composed data=handover source (PREDIFLOW_HANDOVER unset) before the reader had
+# variation_split, phases and phase_window_seconds (commit a708933): caches and model files
+# written then hash them.
+_HANDOVER_KEYS_BEFORE_THE_PHASES = {
+    (): "7e9d980a0431",
+    ("include_variation=true",): "17e5e5a8646c",
+}
+
+
+def test_handover_options_added_later_keep_the_keys_at_their_neutral_values(monkeypatch) -> None:
+    monkeypatch.delenv("PREDIFLOW_HANDOVER", raising=False)
+
+    def key(*overrides: str) -> str:
+        data = compose_data_cfg("handover", [f"data.source.{o}" for o in overrides])
+        return source_key(data.source)
+
+    for overrides, pinned in _HANDOVER_KEYS_BEFORE_THE_PHASES.items():
+        assert key(*overrides) == pinned
+        assert key(*overrides, "variation_split=mixed", "phases=false") == pinned
+    assert neutral_options("prediflow.data.sources.read_handover") == {
+        "variation_split": "mixed",
+        "phases": False,
+        "phase_window_seconds": 0.5,
+    }
+    others = {
+        key("include_variation=true", "variation_split=ood"),
+        key("phases=true"),
+        key("phases=true", "phase_window_seconds=0.25"),
+    }
+    assert len(others | set(_HANDOVER_KEYS_BEFORE_THE_PHASES.values())) == 5
+    assert neutral_options("prediflow.data.readers.npz.read_npz") == {}  # declares none
 
 
 def test_moved_sources_name_importable_readers_and_no_shim_module() -> None:

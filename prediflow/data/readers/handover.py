@@ -4,6 +4,8 @@ The receiver is the predicted human; the giver's upper body fills the ``robot`` 
 ``conf/data/handover.yaml`` names it as
 ``source: {_target_: prediflow.data.readers.handover.read_handover}``. The pickles are loaded
 with :class:`RestrictedUnpickler`, which resolves only the globals NumPy arrays need.
+With ``phases=true`` each Trial carries per-frame handover phases as ``events``
+(:mod:`prediflow.data.readers.handover_phases`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from prediflow.data.readers.common import natural_key, split_labels, why
+from prediflow.data.readers.handover_phases import PHASE_NAMES, phase_labels, transfer_frame
 from prediflow.data.trial import Skeleton, Trial
 from prediflow.ops.resample import resample
 
@@ -26,6 +29,13 @@ log = logging.getLogger(__name__)
 # output changes for the same config; dataset caches and the data signature of model files follow.
 # Comment, docstring or refactoring edits need no bump.
 SOURCE_VERSION = 1
+# Options added after version 1, each with the value that reproduces version 1's output: at that
+# value an option is left out of the cache key (prediflow.data.catalog.source_key), so the caches
+# and data signatures of configs written before the option existed keep matching.
+SOURCE_NEUTRAL_OPTIONS = {
+    "read_handover": {"variation_split": "mixed", "phases": False, "phase_window_seconds": 0.5}
+}
+VARIATION_SPLITS = ("mixed", "ood")
 
 BODY34_JOINTS: tuple[str, ...] = (
     "PELVIS", "NAVAL_SPINE", "CHEST_SPINE", "NECK", "LEFT_CLAVICLE", "LEFT_SHOULDER",
@@ -100,6 +110,9 @@ def read_handover(
     seed: int = 0,
     include_variation: bool = False,
     max_files: int | None = None,
+    variation_split: str = "mixed",
+    phases: bool = False,
+    phase_window_seconds: float = 0.5,
 ) -> list[Trial]:
     """Read the dynamic human-human handover set (Kim et al., ICRA 2025; research-only).
 
@@ -110,9 +123,20 @@ def read_handover(
     origin): there is no robot base to re-express them in. The 30 Hz streams are linearly
     resampled to ``fps`` (``meta["upsampled"]`` says whether frames were invented).
 
-    Files are split per file by a permutation seeded with ``seed``; the in-distribution
-    ("normal") and, if included, the out-of-distribution ("variation") files are split
-    separately with the same fractions, so every split gets its share of both.
+    Files are split per file by a permutation seeded with ``seed``. The in-distribution
+    ("normal") files are split by ``split_fractions``; the out-of-distribution ("variation")
+    files, if included, are split the same way on their own (``variation_split="mixed"``, so
+    every split gets its share of both) or all go to the ``ood`` split
+    (``variation_split="ood"``: evaluated, never trained on). Either way the normal files get
+    the same splits as without the variation files.
+
+    With ``phases`` each Trial's ``events`` label every frame ``approach``, ``transfer`` or
+    ``retreat`` (``event_names`` :data:`~prediflow.data.readers.handover_phases.PHASE_NAMES`):
+    ``transfer`` is the frames within ``phase_window_seconds`` of the moment the object changes
+    hands (:func:`~prediflow.data.readers.handover_phases.transfer_frame`, from ``pose_object``
+    or, without a usable one, the closest hands); ``meta`` records that moment
+    (``transfer_frame`` at 30 Hz, ``transfer_s``) and ``phase_reference`` (``object`` or
+    ``hands``).
 
     Args:
         root: dataset folder (with ``whole_motions/``) or the folder holding the ``.pkl`` files;
@@ -123,6 +147,9 @@ def read_handover(
         include_variation: also read the ``motion_variation_*`` files.
         max_files: read only the first ``max_files`` files of each kind (natural order), e.g.
             for tests.
+        variation_split: ``mixed`` (default) or ``ood``: where the variation files go.
+        phases: attach the handover phases as ``events``.
+        phase_window_seconds: half-width W of the ``transfer`` phase in seconds (>= 0).
 
     Returns:
         One Trial per file, in natural file order.
@@ -131,7 +158,8 @@ def read_handover(
         FileNotFoundError: if the folder or its pickles are missing (the data is not shipped).
         ValueError: naming the file, if it cannot be read, is truncated or corrupt, is refused
             (a global other than NumPy's), lacks a key, or has a non-numeric dtype, a wrong
-            shape, NaN/inf or values beyond float32; or on bad arguments (``fps``, fractions).
+            shape, NaN/inf or values beyond float32; or on bad arguments (``fps``, fractions,
+            ``variation_split``, ``phase_window_seconds``).
     """
     if (
         len(split_fractions) != 3
@@ -147,6 +175,16 @@ def read_handover(
         raise ValueError(f"fps must be a number > 0, got {fps!r}")
     if not math.isfinite(fps):
         raise ValueError(f"fps must be finite, got {fps!r}")
+    if variation_split not in VARIATION_SPLITS:
+        raise ValueError(
+            f"variation_split must be one of {VARIATION_SPLITS}, got {variation_split!r}"
+        )
+    if variation_split == "ood" and not include_variation:
+        raise ValueError(
+            "variation_split='ood' puts the motion_variation_* files in the ood split, but "
+            "include_variation=false does not read them: set include_variation=true"
+        )
+    window = _phase_window(phase_window_seconds) if phases else None
     root = Path(root)
     folder = root / "whole_motions" if (root / "whole_motions").is_dir() else root
     if not folder.is_dir():
@@ -165,14 +203,44 @@ def read_handover(
     trials = []
     for kind, files in groups.items():
         files = files[:max_files] if max_files is not None else files
-        for path, split in zip(files, split_labels(len(files), split_fractions, rng), strict=True):
-            trials.append(_read_handover_file(path, fps, split, kind))
+        if kind == "variation" and variation_split == "ood":
+            splits = ["ood"] * len(files)
+        else:
+            splits = split_labels(len(files), split_fractions, rng)
+        for path, split in zip(files, splits, strict=True):
+            trials.append(_read_handover_file(path, fps, split, kind, window))
     log.info("read_handover: %d trials from %s", len(trials), folder)
     return trials
 
 
-def _read_handover_file(path: Path, fps: float, split: str, kind: str) -> Trial:
-    """Read one handover pickle; every problem raises ValueError naming ``path``."""
+def _phase_window(seconds: object) -> float:
+    """``phase_window_seconds`` as a float, or ValueError."""
+    if (
+        isinstance(seconds, bool)
+        or not isinstance(seconds, int | float)
+        or not math.isfinite(seconds)
+        or seconds < 0
+    ):
+        raise ValueError(f"phase_window_seconds must be a finite number >= 0, got {seconds!r}")
+    return float(seconds)
+
+
+def _object_track(data: dict, n_frames: int) -> np.ndarray | None:
+    """``pose_object`` as (T, 3) float64, or None when it is absent or not a real array."""
+    raw = data.get("pose_object")
+    if not isinstance(raw, np.ndarray) or raw.dtype.kind not in "iuf":
+        return None
+    obj = raw.astype(np.float64)
+    return obj if obj.shape == (n_frames, 3) else None
+
+
+def _read_handover_file(
+    path: Path, fps: float, split: str, kind: str, phase_window: float | None = None
+) -> Trial:
+    """Read one handover pickle; every problem raises ValueError naming ``path``.
+
+    ``phase_window`` (seconds): attach the handover phases as ``events``; ``None``: none.
+    """
     try:
         data = load_pickle_restricted(path)
     except pickle.UnpicklingError as err:
@@ -207,9 +275,25 @@ def _read_handover_file(path: Path, fps: float, split: str, kind: str) -> Trial:
             f"{path}: pose_receiver {arrays['pose_receiver'].shape} and pose_giver "
             f"{arrays['pose_giver'].shape} differ in length"
         )
+    meta = {
+        "source": "dynamic_handover_h2h",
+        "source_file": path.name,
+        "source_fps": HANDOVER_FPS,
+        "upsampled": bool(fps > HANDOVER_FPS),
+        "kind": kind,
+        "frame": "world",
+    }
     try:
         human = resample(arrays["pose_receiver"], HANDOVER_FPS, fps)  # (T', 34, 3)
         partner = resample(arrays["pose_giver"][:, list(GIVER_UPPER_BODY)], HANDOVER_FPS, fps)
+        events = None
+        if phase_window is not None:
+            receiver, giver = arrays["pose_receiver"], arrays["pose_giver"]
+            obj = _object_track(data, receiver.shape[0])
+            frame, reference = transfer_frame(receiver, giver, obj)
+            transfer_s = frame / HANDOVER_FPS
+            events = phase_labels(human.shape[0], fps, transfer_s, phase_window)  # (T',)
+            meta.update(transfer_frame=frame, transfer_s=transfer_s, phase_reference=reference)
         return Trial(
             human=human,
             fps=float(fps),
@@ -220,14 +304,9 @@ def _read_handover_file(path: Path, fps: float, split: str, kind: str) -> Trial:
             robot=partner,  # (T', 24, 3)
             robot_name="partner_giver",
             keypoint_names=tuple(BODY34_JOINTS[j] for j in GIVER_UPPER_BODY),
-            meta={
-                "source": "dynamic_handover_h2h",
-                "source_file": path.name,
-                "source_fps": HANDOVER_FPS,
-                "upsampled": bool(fps > HANDOVER_FPS),
-                "kind": kind,
-                "frame": "world",
-            },
+            events=events,
+            event_names=None if events is None else PHASE_NAMES,
+            meta=meta,
         )
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from err
