@@ -8,16 +8,24 @@
 * :func:`two_point_residuals`, :func:`train_on_two_point_residuals`: a residual law with a
   known spread, and a refiner trained on it (the one-step spread tests of the stochastic
   refiners).
+* :func:`toy_trials`, :func:`n_windows`, :data:`NPZ`: smooth synthetic trials for npz folders
+  (cross-data and ood-split tests).
+* :func:`write_handover_pickles`, :data:`TINY_HANDOVER`: synthetic handover recordings in the
+  dataset's pickle format, and experiment=handover_cpu shrunk to seconds (handover runs).
 """
 
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
+import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from prediflow.data.trial import Skeleton, Trial
+from prediflow.data.windows import window_starts
 from prediflow.flow import estimate_alpha
 from tests.conftest import compose_cfg, tiny_overrides
 
@@ -153,3 +161,115 @@ def train_on_two_point_residuals(
         y_init[:, None], cond_h, None, m=32, generator=torch.Generator().manual_seed(0)
     )
     return res[:, 0] * ref.alpha, scale > 0  # (64, 32, L, D) scaled residuals
+
+
+# ------------------------------------------------------------------ synthetic trial folders
+# The npz defaults (conf/data/npz.yaml): windows of 0.5 + 2 s at a 0.5 s stride.
+OBS_S, PRED_S, STRIDE_S = 0.5, 2.0, 0.5
+# Training on the folders: their skeleton and robot sizes (conf/data/npz.yaml leaves them null).
+NPZ = ("data=npz", "data.n_joints=4", "data.n_keypoints=3")
+
+
+def toy_trials(
+    n_joints: int = 4,
+    n_keypoints: int = 3,
+    fps: float = 60.0,
+    seconds: tuple[float, ...] = (6.0, 6.0, 5.0, 4.0, 3.0),
+    splits: tuple[str, ...] = ("train", "train", "train", "val", "test"),
+    seed: int = 0,
+) -> list[Trial]:
+    """Smooth synthetic trials: a skeleton swaying near 1 m height and a robot sweeping nearby.
+
+    ``human`` is (T, J, 3) and ``robot`` (T, K, 3), T = ``seconds * fps`` per trial.
+    """
+    rng = np.random.default_rng(seed)
+    skeleton = Skeleton(
+        f"toy_{n_joints}", tuple(f"j{j}" for j in range(n_joints)), (-1, *range(n_joints - 1))
+    )
+    trials = []
+    for i, (length, split) in enumerate(zip(seconds, splits, strict=True)):
+        t = np.arange(int(round(length * fps))) / fps  # (T,)
+        rest = rng.normal(0.0, 0.1, (n_joints, 3)) + np.array([0.5, 0.0, 1.0])  # (J, 3)
+        sway = rng.normal(0.0, 0.05, 3) * np.sin(2 * np.pi * rng.uniform(0.2, 0.6) * t)[:, None]
+        human = rest[None] + sway[:, None, :]  # (T, J, 3)
+        arm = np.linspace(0.0, 0.6, n_keypoints)[:, None] * np.array([1.0, 0.0, 0.3])  # (K, 3)
+        turn = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)  # (T, 3)
+        robot = arm[None] * turn[:, None, :] + np.array([0.0, 0.0, 0.1])  # (T, K, 3)
+        trials.append(
+            Trial(
+                human=human,
+                fps=fps,
+                skeleton=skeleton,
+                trial_id=f"trial{i}",
+                subject=f"p{i}",
+                split=split,
+                robot=robot,
+                robot_name="toy_arm",
+                keypoint_names=tuple(f"k{k}" for k in range(n_keypoints)),
+            )
+        )
+    return trials
+
+
+def n_windows(trials: list[Trial], fps: float) -> int:
+    """Every fixed-stride window of every trial (the count ``splits=[all]`` must score)."""
+    total = int(round(OBS_S * fps)) + int(round(PRED_S * fps))
+    stride = int(round(STRIDE_S * fps))
+    return sum(len(window_starts(t.n_frames, total, stride)) for t in trials)
+
+
+# ------------------------------------------------------------------ synthetic handover files
+#: experiment=handover_cpu at experiment=tiny's sizes (what conf/experiment/tiny.yaml sets,
+#: except its data): seconds per run on synthetic recordings.
+TINY_HANDOVER = (
+    "experiment=handover_cpu",
+    "size=tiny",
+    "recipe=tiny",
+    "logger=csv",
+    "callbacks=none",
+    "+callbacks.progress=null",
+    "trainer.max_epochs=1",
+    "trainer.log_every_n_steps=1",
+    "+trainer.enable_progress_bar=false",
+    "data.samples_per_epoch=64",
+    "data.batch_size=32",
+    "data.eval_batch_size=16",
+    "data.max_eval_windows=12",
+    "optim.alpha_batches=1",
+    "eval.n=4",
+    "eval.m=2",
+    "eval.val_n=2",
+    "eval.val_m=2",
+    "eval.predictor_val_n=2",
+    "eval.timing_warmup=1",
+    "eval.timing_runs=2",
+    "eval.shrink_grid=[0.0,0.5,1.0]",
+)
+
+
+def write_handover_pickles(root: Path, n_normal: int = 10, n_variation: int = 3) -> Path:
+    """``<root>/whole_motions/motion_{normal,variation}_<i>.pkl`` like the real files.
+
+    Each recording (100-129 frames at 30 Hz) has a receiver walking in along -x past a giver
+    standing at the origin who holds out an object moving slowly towards -x, so the object
+    changes hands (the phases have a transfer) in every file.
+    """
+    folder = root / "whole_motions"
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(0)
+    for kind, n in (("normal", n_normal), ("variation", n_variation)):
+        for i in range(n):
+            T = int(rng.integers(100, 130))
+            t = np.arange(T, dtype=np.float64)
+            walk = np.stack([2.0 - 0.04 * t, 0.05 * np.sin(t / 7), np.zeros(T)], axis=1)
+            receiver = rng.normal(0, 0.2, (34, 3)) + [0.0, 0.0, 1.0] + walk[:, None]  # (T, 34, 3)
+            giver = np.broadcast_to(rng.normal(0, 0.2, (34, 3)) + [0.0, 0.0, 1.0], (T, 34, 3))
+            obj = np.stack([0.3 - 0.003 * t, np.zeros(T), np.ones(T)], axis=1)  # (T, 3)
+            data = {
+                "pose_receiver": receiver,
+                "pose_giver": np.ascontiguousarray(giver),
+                "pose_object": obj,
+                "quat_object": np.tile([1.0, 0.0, 0.0, 0.0], (T, 1)),
+            }
+            (folder / f"motion_{kind}_{i}.pkl").write_bytes(pickle.dumps(data, protocol=4))
+    return root

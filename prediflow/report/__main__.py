@@ -89,7 +89,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--out", type=Path, default=None, help="output directory (default: root)")
     p.add_argument("--format", default="md,tex,csv", help="comma list of md, tex, csv")
-    p.add_argument("--split", default="test", choices=("test", "val"))
+    p.add_argument("--split", default="test", choices=("test", "val", "ood"))
     p.add_argument(
         "--skip-unfinished",
         action="store_true",

@@ -46,6 +46,10 @@ TOP_LEVEL_KEYS: dict[str, str] = {
     # One block per evaluated split (eval.splits / evaluate.py splits=, default val and test).
     "val": "validation-split metrics, <metric> -> float or null",
     "test": "test-split metrics, <metric> -> float or null",
+    "ood": (
+        "out-of-distribution split (eval.splits with ood, e.g. experiment=handover_cpu), "
+        "<metric> -> float or null"
+    ),
     "all": "evaluate.py splits=[all]: every window of every trial, <metric> -> float or null",
     "baselines": (
         "test-split metrics of the predictor-only baselines: predictor, sample_mean, shrink "

@@ -175,14 +175,15 @@ def format_summary(
     Args:
         metrics: the ``metrics.json`` content of a train, pretrain or evaluate run.
         files: ``(what, path)`` pairs listed at the end (see :func:`run_files`).
-        split: the split whose numbers are shown (``"val"``, then ``"all"``, if it is absent).
+        split: the split whose numbers are shown (``"val"``, ``"ood"``, then ``"all"``, if it is
+            absent).
 
     Returns:
         Several lines without a trailing newline.
     """
     config = metrics.get("config") or {}
     if split not in metrics:  # e.g. a cross-data evaluation of splits=[all]
-        split = next((s for s in ("val", "all") if s in metrics), split)
+        split = next((s for s in ("val", "ood", "all") if s in metrics), split)
     lines: list[str] = []
     if metrics.get("fast_dev_run"):
         lines.append(f"fast_dev_run of {run_name(config)}: trained one batch, no evaluation")

@@ -6,8 +6,8 @@ things. Every per-epoch key (``val/*``, ``*_epoch``) is declared with ``epoch`` 
 optimiser step. And it carries the media settings that :func:`log_run_results` reads at the
 end of a ``train.py`` / ``pretrain.py`` / ``evaluate.py`` run. That function logs:
 
-- ``results/test`` and ``results/val`` (and ``results/all`` of an ``evaluate.py
-  splits=[all]``): the results table of ``metrics.json`` as
+- ``results/test`` and ``results/val`` (``results/ood`` with an ``ood`` split, and
+  ``results/all`` of an ``evaluate.py splits=[all]``): the results table of ``metrics.json`` as
   ``wandb.Table`` s, one row for the model and one per baseline (the rows the run prints at
   its end), with ADE / FDE / MPJPE / MMADE / MMFDE best / median / worst, APD, energy score,
   coverage and penetration rate;
@@ -181,6 +181,7 @@ def results_tables(metrics: Mapping[str, Any]) -> dict[str, tuple[list[str], lis
     tables = {
         "results/test": results_table(metrics, "test"),
         "results/val": results_table(metrics, "val"),
+        "results/ood": results_table(metrics, "ood"),  # eval.splits with ood
         "results/all": results_table(metrics, "all"),  # evaluate.py splits=[all]
         "results/horizons": horizon_table(metrics, "test"),
         "results/events": events_table(metrics, "test"),

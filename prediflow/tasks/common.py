@@ -16,6 +16,7 @@ from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Callback, ProgressBar
 from omegaconf import DictConfig
 
+from prediflow.data.datamodule import EVAL_SPLITS
 from prediflow.lit.csv_logger import ResumableCSVLogger
 from prediflow.lit.resume import resume_path
 from prediflow.models.build import plain, robot_conditioned
@@ -303,9 +304,37 @@ def write_json(path: str | Path, obj: dict[str, Any]) -> Path:
     return write_metrics(path, obj)
 
 
+def check_splits(splits: Any, key: str = "splits") -> list[str]:
+    """``splits`` as a list of :data:`~prediflow.data.datamodule.EVAL_SPLITS` names.
+
+    Args:
+        splits: the split names asked for.
+        key: the config key they came from (``splits`` of evaluate.py, ``eval.splits``).
+
+    Raises:
+        ValueError: empty, or naming another split.
+    """
+    names = [str(s) for s in (splits or [])]
+    bad = [s for s in names if s not in EVAL_SPLITS]
+    if not names or bad:
+        raise ValueError(
+            f"{key}={names}: give one or more of {list(EVAL_SPLITS)} (ood: the "
+            "out-of-distribution trials, where the data have some; all: every window of every "
+            "trial, whatever its split)"
+        )
+    return list(dict.fromkeys(names))
+
+
 def setup_data(cfg: DictConfig) -> Any:
-    """Instantiate and set up the datamodule of ``cfg.data``."""
-    dm = instantiate(cfg.data)
+    """Instantiate and set up the datamodule of ``cfg.data``.
+
+    The splits of ``eval.splits`` are required besides train, val and test, so a run asking
+    for a split the data lack (e.g. ``ood``) fails here, before any training.
+    """
+    ev = cfg.get("eval") or {}
+    splits = check_splits(ev.get("splits", ["val", "test"]), key="eval.splits")
+    required = list(dict.fromkeys(["train", "val", "test", *splits]))
+    dm = instantiate(cfg.data, required_splits=required)
     dm.prepare_data()
     dm.setup()
     return dm

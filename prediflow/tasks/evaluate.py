@@ -22,7 +22,9 @@ Two ways to choose the data:
   ``metrics.json`` say that the data differ. The kNN reference is skipped there (it would be
   fitted on the new data's train trials, which the model never saw), and with ``splits=[all]``.
 
-``splits=[all]`` scores every window of every trial, whatever its split. The networks come from
+``splits=[all]`` scores every window of every trial, whatever its split; ``splits=[ood]`` the
+out-of-distribution trials of data that have some (``data.source.variation_split=ood`` of
+``data=handover``), and is refused with a hint on data without. The networks come from
 the fixed registry (:mod:`prediflow.models.registry`).
 """
 
@@ -40,7 +42,6 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from prediflow.data.catalog import compose_data_cfg, known_datasets
-from prediflow.data.datamodule import EVAL_SPLITS
 from prediflow.data.trial import Trial
 from prediflow.data.windows import WindowSpec
 from prediflow.modelfile import load_model_file
@@ -51,6 +52,7 @@ from prediflow.report.wandb_run import log_run_results
 from prediflow.tasks.common import (
     apply_threads,
     build_loggers,
+    check_splits,
     close_loggers,
     resolve_device,
     write_json,
@@ -187,22 +189,6 @@ def eval_datamodule(
     )
     log.warning("%s", note)
     return dm, data_cfg, note
-
-
-def check_splits(splits: Any) -> list[str]:
-    """``splits=`` as a list of :data:`~prediflow.data.datamodule.EVAL_SPLITS` names.
-
-    Raises:
-        ValueError: empty, or naming another split.
-    """
-    names = [str(s) for s in (splits or [])]
-    bad = [s for s in names if s not in EVAL_SPLITS]
-    if not names or bad:
-        raise ValueError(
-            f"splits={names}: give one or more of {list(EVAL_SPLITS)} (all: every window of "
-            "every trial, whatever its split)"
-        )
-    return list(dict.fromkeys(names))
 
 
 def other_data_config(cfg: DictConfig, stored: Any) -> DictConfig:

@@ -128,7 +128,7 @@ def test_missing_file_is_refused_naming_it(tmp_path: Path) -> None:
 def test_every_key_has_a_meaning() -> None:
     # The keys of real train / pretrain / evaluate files (the tasks' tests check them too).
     written = {"config", "val", "test", "baselines", "timing", "wall_s", "alpha", "convergence"}
-    extra = {"convergence_stages", "data", "all", "fast_dev_run"}
+    extra = {"convergence_stages", "data", "all", "ood", "fast_dev_run"}
     assert written | extra == set(TOP_LEVEL_KEYS)
     assert all(isinstance(v, str) and v for v in TOP_LEVEL_KEYS.values())
     assert VERSION_KEY not in TOP_LEVEL_KEYS and isinstance(SCHEMA_VERSION, int)

@@ -11,66 +11,12 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from prediflow.data.trial import Skeleton, Trial, save_trial_dir
-from prediflow.data.windows import window_starts
+from prediflow.data.trial import save_trial_dir
 from prediflow.report.schema import TOP_LEVEL_KEYS, read_metrics
 from tests.conftest import compose_cfg, tiny_overrides
-
-# The npz defaults (conf/data/npz.yaml): windows of 0.5 + 2 s at a 0.5 s stride.
-OBS_S, PRED_S, STRIDE_S = 0.5, 2.0, 0.5
-# Training on the folders: their skeleton and robot sizes (conf/data/npz.yaml leaves them null).
-NPZ = ("data=npz", "data.n_joints=4", "data.n_keypoints=3")
-
-
-def toy_trials(
-    n_joints: int = 4,
-    n_keypoints: int = 3,
-    fps: float = 60.0,
-    seconds: tuple[float, ...] = (6.0, 6.0, 5.0, 4.0, 3.0),
-    splits: tuple[str, ...] = ("train", "train", "train", "val", "test"),
-    seed: int = 0,
-) -> list[Trial]:
-    """Smooth synthetic trials: a skeleton swaying near 1 m height and a robot sweeping nearby.
-
-    ``human`` is (T, J, 3) and ``robot`` (T, K, 3), T = ``seconds * fps`` per trial.
-    """
-    rng = np.random.default_rng(seed)
-    skeleton = Skeleton(
-        f"toy_{n_joints}", tuple(f"j{j}" for j in range(n_joints)), (-1, *range(n_joints - 1))
-    )
-    trials = []
-    for i, (length, split) in enumerate(zip(seconds, splits, strict=True)):
-        t = np.arange(int(round(length * fps))) / fps  # (T,)
-        rest = rng.normal(0.0, 0.1, (n_joints, 3)) + np.array([0.5, 0.0, 1.0])  # (J, 3)
-        sway = rng.normal(0.0, 0.05, 3) * np.sin(2 * np.pi * rng.uniform(0.2, 0.6) * t)[:, None]
-        human = rest[None] + sway[:, None, :]  # (T, J, 3)
-        arm = np.linspace(0.0, 0.6, n_keypoints)[:, None] * np.array([1.0, 0.0, 0.3])  # (K, 3)
-        turn = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)  # (T, 3)
-        robot = arm[None] * turn[:, None, :] + np.array([0.0, 0.0, 0.1])  # (T, K, 3)
-        trials.append(
-            Trial(
-                human=human,
-                fps=fps,
-                skeleton=skeleton,
-                trial_id=f"trial{i}",
-                subject=f"p{i}",
-                split=split,
-                robot=robot,
-                robot_name="toy_arm",
-                keypoint_names=tuple(f"k{k}" for k in range(n_keypoints)),
-            )
-        )
-    return trials
-
-
-def n_windows(trials: list[Trial], fps: float) -> int:
-    """Every fixed-stride window of every trial (the count ``splits=[all]`` must score)."""
-    total = int(round(OBS_S * fps)) + int(round(PRED_S * fps))
-    stride = int(round(STRIDE_S * fps))
-    return sum(len(window_starts(t.n_frames, total, stride)) for t in trials)
+from tests.helpers import NPZ, n_windows, toy_trials
 
 
 @pytest.fixture(scope="module")
