@@ -19,7 +19,7 @@ from omegaconf import OmegaConf
 from tests.conftest import CONF, compose_cfg
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
-EXPERIMENTS = ("tiny", "cpu", "paper", "realtime_cpu")
+EXPERIMENTS = ("tiny", "cpu", "paper", "realtime_cpu", "handover_cpu")
 UPDATE_ENV = "PREDIFLOW_UPDATE_GOLDEN"
 
 
@@ -52,6 +52,7 @@ def test_resolved_job_config_matches_its_golden_file(
     task: str, experiment: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.delenv("PREDIFLOW_CACHE", raising=False)  # paths.cache_dir reads it
+    monkeypatch.delenv("PREDIFLOW_HANDOVER", raising=False)  # data=handover's source.root
     name = f"{task}-{experiment}.yaml"
     path = GOLDEN / name
     got = job_yaml(task, experiment)

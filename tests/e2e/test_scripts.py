@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import compose_cfg, tiny_overrides
+from tests.helpers import TINY_HANDOVER, write_handover_pickles
 
 ROOT = Path(__file__).resolve().parents[2]
 # Each runs a script in a fresh interpreter at the CPU shapes (bench) or trains two predictors
@@ -89,3 +90,41 @@ def test_diffusion_x0_error_refuses_a_non_diffusion_predictor(predictor_files, c
     )
     assert proc.returncode != 0
     assert "not a diffusion predictor" in proc.stderr
+
+
+def test_handover_experiment_runs_every_step_and_resumes(tmp_path) -> None:
+    """scripts/handover_experiment.sh on synthetic pickles at tiny sizes: 2 predictor-only runs
+    and 12 refiner runs, the report with the ood per-phase table; a rerun skips every step."""
+    data = write_handover_pickles(tmp_path / "data", n_normal=10, n_variation=3)
+    out = tmp_path / "out"
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "WANDB_MODE": "offline",
+        "PY": sys.executable,
+        "OUT": str(out),
+        "PREDIFLOW_HANDOVER": str(data),
+        "PREDIFLOW_CACHE": str(tmp_path / "cache"),
+        "OVERRIDES": " ".join(TINY_HANDOVER[1:]),  # the script names the experiment itself
+    }
+    script = [str(ROOT / "scripts" / "handover_experiment.sh")]
+    proc = subprocess.run(script, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    runs = sorted(p.parent.relative_to(out / "sweep") for p in out.glob("sweep/**/metrics.json"))
+    assert [str(r) for r in runs[:2]] == ["none/seed0", "none/seed1"] and len(runs) == 14
+    metrics = json.loads((out / "sweep/seed1/gcn_robot_cond_False/metrics.json").read_text())
+    assert metrics["config"]["seed"] == 1 and metrics["config"]["robot_cond"] is False
+    assert any(k.startswith("group/") for k in metrics["ood"])
+    assert "Per-event-type error" in (out / "report" / "ood" / "tables.md").read_text()
+    again = subprocess.run(script, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout.count("skip ") == 3  # predictor, seed0, seed1
+    missing = subprocess.run(
+        script,
+        cwd=ROOT,
+        env={**env, "PREDIFLOW_HANDOVER": str(tmp_path / "absent")},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert missing.returncode == 2 and "handover data not found" in missing.stderr

@@ -15,6 +15,11 @@ SWEEPS = Path(__file__).resolve().parents[2] / "sweeps"
 RUNS: dict[tuple[str, str], tuple[str, list[str], set[str]]] = {
     ("sweep", "refiners"): ("train", ["experiment=cpu"], {"refiner", "robot_cond"}),
     ("sweep", "seeds"): ("train", ["experiment=cpu"], {"refiner", "robot_cond", "seed"}),
+    ("sweep", "handover"): (
+        "train",
+        ["experiment=handover_cpu"],
+        {"refiner", "robot_cond", "seed"},
+    ),
     ("sweep", "flow_steps"): (
         "train",
         ["experiment=cpu"],
@@ -62,3 +67,17 @@ def test_aggregation_reevaluates_instead_of_retraining() -> None:
     cfg = compose_cfg("evaluate", ["sweep=aggregation", "ckpt=model.pt"])
     assert cfg.task_name == "evaluate"
     assert str(cfg.hydra.sweeper.params.agg).split(",") == ["mean", "all"]
+
+
+def test_handover_sweep_is_the_six_refiner_runs_at_each_seed_on_handover(tmp_path) -> None:
+    cfg = compose_cfg(
+        "train", ["sweep=handover", "experiment=handover_cpu", f"paths.output_dir={tmp_path}"]
+    )
+    params = {k: str(v).split(",") for k, v in cfg.hydra.sweeper.params.items()}
+    assert params == {
+        "refiner": ["flow", "det", "gcn"],
+        "robot_cond": ["true", "false"],
+        "seed": ["0", "1"],
+    }
+    assert cfg.data.name == "handover" and list(cfg.eval.splits) == ["val", "test", "ood"]
+    assert cfg.data.source.variation_split == "ood" and cfg.data.source.phases is True

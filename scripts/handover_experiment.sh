@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# The handover experiment (issue #16) end to end on a CPU: experiment=handover_cpu on the real
+# human-human handovers (research-only: ../shared/data/dynamic_handover_h2h, or the folder in
+# $PREDIFLOW_HANDOVER; docs/data.md). Steps, each logged to $OUT/logs/<step>.log:
+#   predictor  the predictor-only runs (refiner=none, seeds 0 and 1); the first trains the frozen
+#              predictor and caches it under .cache/prediflow/predictors, every later run reads it
+#   seed0      the six refiner runs of sweeps/sweep/handover.yaml at seed 0 (refiner=flow,det,gcn
+#              x robot_cond=true,false), evaluated on val, test and ood
+#   seed1      the same at seed 1
+#   report     python -m prediflow.report on $OUT/sweep: test tables in $OUT/report, val and ood
+#              tables in $OUT/report/val and $OUT/report/ood
+# Resumable: rerun the script after a kill. A finished step (its logs/<step>.done) is skipped; the
+# step that was killed runs again, where each train.py job resumes its own last.ckpt, or only
+# re-evaluates when its model file is complete (a finished job of that step is evaluated again).
+#   scripts/handover_experiment.sh
+#   OUT=multirun/handover_gpu OVERRIDES="trainer=gpu" scripts/handover_experiment.sh
+# OVERRIDES: extra Hydra overrides for every train.py job (space-separated, no spaces inside).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+OUT=${OUT:-multirun/handover}
+read -r -a EXTRA <<< "${OVERRIDES:-}"
+export WANDB_MODE=${WANDB_MODE:-offline}
+DATA=${PREDIFLOW_HANDOVER:-../shared/data/dynamic_handover_h2h}
+if [[ ! -d $DATA ]]; then
+  echo "handover data not found at $DATA (research-only, not shipped: docs/data.md);" \
+    "set PREDIFLOW_HANDOVER=<folder>" >&2
+  exit 2
+fi
+mkdir -p "$OUT/logs"
+
+# step NAME COMMAND...: run COMMAND into logs/NAME.log unless logs/NAME.done says it finished.
+step() {
+  local name=$1
+  shift
+  if [[ -e $OUT/logs/$name.done ]]; then
+    echo "$(date +%T) skip $name (finished before)"
+    return
+  fi
+  echo "$(date +%T) run  $name (log: $OUT/logs/$name.log)"
+  if ! "$@" > "$OUT/logs/$name.log" 2>&1; then
+    tail -n 20 "$OUT/logs/$name.log" >&2
+    echo "$(date +%T) FAILED $name: $OUT/logs/$name.log; rerun the script to resume" >&2
+    exit 1
+  fi
+  touch "$OUT/logs/$name.done"
+}
+
+# The predictor-only rows: a sweep of their own (sweeps/sweep/handover.yaml says why).
+# Job folders are named by what the step varies, whatever OVERRIDES adds.
+step predictor $PY train.py -m experiment=handover_cpu refiner=none seed=0,1 "${EXTRA[@]}" \
+  hydra.sweep.dir="$OUT/sweep/none" 'hydra.sweep.subdir=seed${seed}'
+# The named sweep, called by name, one seed per step (a command-line seed= replaces the sweep's).
+for SEED in 0 1; do
+  step seed$SEED $PY train.py -m sweep=handover experiment=handover_cpu seed=$SEED "${EXTRA[@]}" \
+    hydra.sweep.dir="$OUT/sweep/seed$SEED" 'hydra.sweep.subdir=${refiner.name}_robot_cond_${robot_cond}'
+done
+# Always rebuilt (seconds): Table I is PrediFlow (flow, robot_cond=true) against the predictor.
+$PY -m prediflow.report "$OUT/sweep" --out "$OUT/report" > "$OUT/logs/report.log" 2>&1
+for SPLIT in val ood; do
+  $PY -m prediflow.report "$OUT/sweep" --split $SPLIT --no-plot --out "$OUT/report/$SPLIT" \
+    > "$OUT/logs/report_$SPLIT.log" 2>&1
+done
+echo "$(date +%T) done: tables in $OUT/report/tables.md, $OUT/report/val, $OUT/report/ood"
