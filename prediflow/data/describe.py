@@ -56,6 +56,8 @@ def describe(dm: Any, with_checks: bool = True) -> dict[str, Any]:
         "splits": {},
     }
     for split, trials in dm.trials.items():
+        if split == "ood" and not trials:  # a split only some data have: no empty row
+            continue
         log.info("describing split %s (%d trials)", split, len(trials))
         frames = int(sum(t.n_frames for t in trials))
         row: dict[str, Any] = {

@@ -81,5 +81,6 @@ def test_describe_reports_splits_and_probe(dm) -> None:
 
     stats = describe(dm, with_checks=True)
     assert stats["splits"]["train"]["trials"] == 8
+    assert set(stats["splits"]) == {"train", "val", "test"}  # no empty ood row
     assert 0.0 <= stats["splits"]["test"]["multimodal"]["share_unique_future"] <= 1.0
     assert "probe" in stats and "validation" in stats

@@ -198,6 +198,10 @@ def test_the_datamodule_serves_ood_windows_with_their_phases(tmp_path: Path) -> 
     assert len(dm.eval_dataset("ood")) == 8
     # transfer at 14/30 s +- 0.5 s = frames 0..29; a future of frames s+15 .. s+74
     assert dm.groups("ood") == ["retreat"] * 8
+    from prediflow.data.describe import describe
+
+    row = describe(dm, with_checks=False)["splits"]["ood"]
+    assert row["trials"] == 2 and row["windows"] == 8 and row["event_windows"] == {"retreat": 8}
     plain = HRCDataModule("handover", source, None, 30.0, required_splits=required)
     with pytest.raises(ValueError, match=r"no 'ood' trials \(.*variation_split=ood"):
         plain.setup()
