@@ -273,3 +273,50 @@ def write_handover_pickles(root: Path, n_normal: int = 10, n_variation: int = 3)
             }
             (folder / f"motion_{kind}_{i}.pkl").write_bytes(pickle.dumps(data, protocol=4))
     return root
+
+
+def fit_conf_refiner_two_steps(tmp_path: Path, cache_dir: Path, refiner: str) -> dict:
+    """Build ``refiner=<name>`` with the robot from the tiny train config, fit it 2 steps.
+
+    The refiner comes through the registry (``build_refiner_net``) on a random SwiftDiff; α is
+    estimated on one batch. Returns ``cfg``, ``dm``, ``dims``, ``refiner``, ``model`` (eval
+    mode, after training), ``trainer``, ``before`` (the refiner's state before training) and
+    ``human``/``robot``: (1, T_o, ., 3) observations of the first test window.
+    """
+    from hydra.utils import instantiate
+    from torch.utils.data import DataLoader
+
+    from prediflow.lit.refiner_module import RefinerModule
+    from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of
+    from prediflow.models.predictors.base import FrozenPredictor
+    from prediflow.pipeline import PrediFlow
+    from prediflow.residuals import estimate_refiner_alpha
+    from prediflow.tasks.common import setup_data
+
+    cfg = compose_cfg("train", [*tiny_overrides(tmp_path, cache_dir), f"refiner={refiner}"])
+    dm = setup_data(cfg)
+    dims = dims_of(dm)
+    net = build_refiner_net(cfg.refiner, dims, robot_cond=True)  # through the registry
+    predictor = FrozenPredictor(build_predictor_net(cfg.predictor, dims))
+    model = PrediFlow(predictor, net, dims.t_obs, dims.t_pred, dims.n_dct, True)
+    module = RefinerModule(model, lr=1e-3, val_n=2, val_m=2, fps=dm.fps)
+    loader = DataLoader(dm.train_dataset(epoch=0), batch_size=dm.batch_size)
+    module.set_alpha(estimate_refiner_alpha(model, loader, n_batches=1))
+    trainer = instantiate(
+        cfg.trainer, logger=False, max_steps=2, limit_val_batches=1, enable_checkpointing=False
+    )
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    trainer.fit(module, datamodule=dm)
+    model.eval()
+    item = dm.eval_dataset("test")[0]
+    return {
+        "cfg": cfg,
+        "dm": dm,
+        "dims": dims,
+        "refiner": net,
+        "model": model,
+        "trainer": trainer,
+        "before": before,
+        "human": item["human"][None, : dims.t_obs],
+        "robot": item["robot"][None, : dims.t_obs],
+    }

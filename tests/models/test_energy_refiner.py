@@ -7,8 +7,7 @@ import torch
 
 from prediflow.models.refiners import EnergyRefiner, FlowRefiner
 from prediflow.models.refiners.energy import fair_energy_score
-from tests.conftest import compose_cfg, tiny_overrides
-from tests.helpers import train_on_two_point_residuals
+from tests.helpers import fit_conf_refiner_two_steps, train_on_two_point_residuals
 
 L, D = 4, 6
 NET = dict(latent=32, depth=1, n_heads=2, ff_dim=32, dropout=0.0)
@@ -77,36 +76,13 @@ def test_one_step_energy_refiner_keeps_the_spread_the_flow_step_loses() -> None:
 
 
 def test_energy_builds_from_conf_trains_and_predicts(tmp_path, cache_dir) -> None:
-    from hydra.utils import instantiate
-    from torch.utils.data import DataLoader
-
-    from prediflow.lit.refiner_module import RefinerModule
-    from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of
-    from prediflow.models.predictors.base import FrozenPredictor
-    from prediflow.pipeline import PrediFlow
-    from prediflow.residuals import estimate_refiner_alpha
-    from prediflow.tasks.common import setup_data
-
-    cfg = compose_cfg("train", [*tiny_overrides(tmp_path, cache_dir), "refiner=energy"])
-    dm = setup_data(cfg)
-    dims = dims_of(dm)
-    refiner = build_refiner_net(cfg.refiner, dims, robot_cond=True)  # through the registry
-    assert isinstance(refiner, EnergyRefiner) and refiner.n_draws == cfg.refiner.net.n_draws
-    predictor = FrozenPredictor(build_predictor_net(cfg.predictor, dims))
-    model = PrediFlow(predictor, refiner, dims.t_obs, dims.t_pred, dims.n_dct, True)
-    module = RefinerModule(model, lr=1e-3, val_n=2, val_m=2, fps=dm.fps)
-    loader = DataLoader(dm.train_dataset(epoch=0), batch_size=dm.batch_size)
-    module.set_alpha(estimate_refiner_alpha(model, loader, n_batches=1))
-    trainer = instantiate(
-        cfg.trainer, logger=False, max_steps=2, limit_val_batches=1, enable_checkpointing=False
+    run = fit_conf_refiner_two_steps(tmp_path, cache_dir, "energy")
+    cfg, dims, refiner, model, trainer = (
+        run[k] for k in ("cfg", "dims", "refiner", "model", "trainer")
     )
-    before = {k: v.clone() for k, v in refiner.state_dict().items()}
-    trainer.fit(module, datamodule=dm)
+    assert isinstance(refiner, EnergyRefiner) and refiner.n_draws == cfg.refiner.net.n_draws
     assert trainer.global_step == 2 and torch.isfinite(refiner.alpha)
+    before = run["before"]
     assert any(not torch.equal(before[k], v) for k, v in refiner.state_dict().items())
-    model.eval()
-    item = dm.eval_dataset("test")[0]
-    t_obs, J = dims.t_obs, dims.n_joints
-    human, robot = item["human"][None, :t_obs], item["robot"][None, :t_obs]
-    out = model.predict(human, robot, n=3, m=4, agg="all")
-    assert out.shape == (1, 12, dims.t_pred, J, 3) and bool(torch.isfinite(out).all())
+    out = model.predict(run["human"], run["robot"], n=3, m=4, agg="all")
+    assert out.shape == (1, 12, dims.t_pred, dims.n_joints, 3) and bool(torch.isfinite(out).all())
