@@ -34,6 +34,7 @@ import torch
 from torch import Tensor, nn
 
 from prediflow.inputs import flatten_poses
+from prediflow.models.predictors.base import unwrap
 from prediflow.models.predictors.diffusion import history_projector
 from prediflow.models.predictors.swiftdiff import SwiftDiff
 from prediflow.models.refiners.base import AGGREGATIONS, RegressionRefiner
@@ -65,7 +66,7 @@ class FixedSampler(nn.Module):
             raise ValueError(f"n and m must be integers >= 1, got {n!r}, {m!r}")
         if agg not in AGGREGATIONS:
             raise ValueError(f"agg must be one of {AGGREGATIONS}, got {agg!r}")
-        inner = getattr(model.predictor, "predictor", model.predictor)
+        inner = unwrap(model.predictor)
         if not isinstance(inner, SwiftDiff):
             raise ValueError(
                 f"export supports the one-step SwiftDiff predictor, not {type(inner).__name__} "

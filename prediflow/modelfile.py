@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from prediflow.models.build import Dims
+from prediflow.models.predictors.base import unwrap
 
 FORMAT = "prediflow/1"
 
@@ -48,7 +49,7 @@ def save_model_file(
         "config": config,
         "data_signature": data_signature,
         "dims": Dims.of(dims).as_dict(),
-        "predictor": _unwrap(predictor).state_dict(),
+        "predictor": unwrap(predictor).state_dict(),
         "refiner": None if refiner is None else refiner.state_dict(),
     }
     return replace_atomically(lambda tmp: torch.save(blob, tmp), path)
@@ -71,10 +72,6 @@ def replace_atomically(write: Any, path: str | Path) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
-
-
-def _unwrap(module: nn.Module) -> nn.Module:
-    return getattr(module, "predictor", module)
 
 
 def load_model_file(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:

@@ -55,7 +55,7 @@ from prediflow.inputs import (
 from prediflow.modelfile import load_model_file
 from prediflow.models.build import Dims, build_predictor_net, build_refiner_net, robot_conditioned
 from prediflow.models.nn.precision import cast_network
-from prediflow.models.predictors.base import FrozenPredictor
+from prediflow.models.predictors.base import FrozenPredictor, unwrap
 from prediflow.models.refiners.base import InteractionSETransformerNet
 from prediflow.ops.dct import observation_dct
 from prediflow.streaming import StreamingPredictor
@@ -122,7 +122,7 @@ class PrediFlow(nn.Module):
         self.t_obs, self.t_pred, self.n_dct = int(t_obs), int(t_pred), int(n_dct)
         self.robot_cond = refiner_robot_cond(refiner, robot_cond)
         window = (self.t_obs, self.t_pred, self.n_dct)
-        inner = getattr(predictor, "predictor", predictor)  # FrozenPredictor
+        inner = unwrap(predictor)
         built = tuple(getattr(inner, key, None) for key in ("t_obs", "t_pred", "n_dct"))
         if built != window:
             raise ValueError(
@@ -137,7 +137,7 @@ class PrediFlow(nn.Module):
         A non-persistent buffer of the predictor, so it follows ``.to(device)`` and ``.double()``
         and is rebuilt from the constructor arguments rather than stored.
         """
-        return getattr(self.predictor, "predictor", self.predictor).dct
+        return unwrap(self.predictor).dct
 
     @property
     def n_frames(self) -> int:
@@ -175,7 +175,7 @@ class PrediFlow(nn.Module):
         denoisers; ``None`` for DLow). ``refiner``: the interaction-aware SE-Transformer of the
         flow, MeanFlow and deterministic refiners (``None`` for the GCN refiner or none).
         """
-        inner = getattr(self.predictor, "predictor", self.predictor)  # FrozenPredictor
+        inner = unwrap(self.predictor)
         pred_net = getattr(inner, "net", None)
         ref_net = getattr(self.refiner, "net", None)
         return {

@@ -220,6 +220,11 @@ class DiffusionPredictor(Predictor):
         return self.diffusion.denoising_loss(self.net, x0, cond, self.p_uncond, generator)
 
 
+def unwrap(predictor: nn.Module) -> nn.Module:
+    """The predictor itself: a :class:`FrozenPredictor`'s wrapped one, anything else unchanged."""
+    return getattr(predictor, "predictor", predictor)
+
+
 class FrozenPredictor(nn.Module):
     """Wrap a trained predictor so that it always runs in eval mode without gradients.
 

@@ -32,11 +32,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from prediflow.models.predictors.base import FrozenPredictor
-
-
-def _unwrap(model: nn.Module) -> nn.Module:
-    return getattr(model, "predictor", model)  # FrozenPredictor -> the wrapped predictor
+from prediflow.models.predictors.base import FrozenPredictor, unwrap
 
 
 def _start_noise(cond: Tensor, generator: torch.Generator | None) -> Tensor:
@@ -66,7 +62,7 @@ def teacher_target(
     Returns:
         (B, 1, L, D) target.
     """
-    teacher = _unwrap(teacher)
+    teacher = unwrap(teacher)
     with torch.no_grad():
         if stage == "one_step_teacher":
             return teacher.sample_ddim(cond, 1, generator, x_T)
