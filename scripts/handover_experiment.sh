@@ -2,11 +2,11 @@
 # The handover experiment (issue #16) end to end on a CPU: experiment=handover_cpu on the real
 # human-human handovers (research-only: ../shared/data/dynamic_handover_h2h, or the folder in
 # $PREDIFLOW_HANDOVER; docs/data.md). Steps, each logged to $OUT/logs/<step>.log:
-#   predictor  the predictor-only runs (refiner=none, seeds 0 and 1); the first trains the frozen
-#              predictor and caches it under .cache/prediflow/predictors, every later run reads it
-#   seed0      the six refiner runs of sweeps/sweep/handover.yaml at seed 0 (refiner=flow,det,gcn
+#   none0      the predictor-only run (refiner=none) at seed 0; it trains the frozen predictor
+#              and caches it under .cache/prediflow/predictors, the seed-0 refiner runs read it
+#   refiners0  the six refiner runs of sweeps/sweep/handover.yaml at seed 0 (refiner=flow,det,gcn
 #              x robot_cond=true,false), evaluated on val, test and ood
-#   seed1      the same at seed 1
+#   none1, refiners1  the same at seed 1, with a predictor trained from seed 1 (predictor.seed=1)
 #   report     python -m prediflow.report on $OUT/sweep: test tables in $OUT/report, val and ood
 #              tables in $OUT/report/val and $OUT/report/ood
 # Resumable: rerun the script after a kill. A finished step (its logs/<step>.done) is skipped; the
@@ -14,6 +14,7 @@
 # re-evaluates when its model file is complete (a finished job of that step is evaluated again).
 #   scripts/handover_experiment.sh
 #   OUT=multirun/handover_gpu OVERRIDES="trainer=gpu" scripts/handover_experiment.sh
+#   SEEDS=1 scripts/handover_experiment.sh   # only the seed-1 steps (e.g. on a second machine)
 # OVERRIDES: extra Hydra overrides for every train.py job (space-separated, no spaces inside).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -46,14 +47,19 @@ step() {
   touch "$OUT/logs/$name.done"
 }
 
-# The predictor-only rows: a sweep of their own (sweeps/sweep/handover.yaml says why).
-# Job folders are named by what the step varies, whatever OVERRIDES adds.
-step predictor $PY train.py -m experiment=handover_cpu refiner=none seed=0,1 "${EXTRA[@]}" \
-  hydra.sweep.dir="$OUT/sweep/none" 'hydra.sweep.subdir=seed${seed}'
-# The named sweep, called by name, one seed per step (a command-line seed= replaces the sweep's).
-for SEED in 0 1; do
-  step seed$SEED $PY train.py -m sweep=handover experiment=handover_cpu seed=$SEED "${EXTRA[@]}" \
-    hydra.sweep.dir="$OUT/sweep/seed$SEED" 'hydra.sweep.subdir=${refiner.name}_robot_cond_${robot_cond}'
+# Per seed: the predictor-only row (refiner=none, a sweep of its own: sweeps/sweep/handover.yaml
+# says why), then the named sweep, called by name (a command-line seed= replaces the sweep's).
+# Seed 0 uses the default cached predictor (trained from seed 0); every other seed trains its
+# own predictor (predictor.seed=SEED, cached under that seed), so the seeds vary the predictor
+# as well as the refiners. Job folders are named by what the step varies, whatever OVERRIDES adds.
+for SEED in ${SEEDS:-0 1}; do
+  PSEED=()
+  [[ $SEED != 0 ]] && PSEED=("predictor.seed=$SEED")
+  step none$SEED $PY train.py -m experiment=handover_cpu refiner=none seed=$SEED "${PSEED[@]}" \
+    "${EXTRA[@]}" hydra.sweep.dir="$OUT/sweep/none" "hydra.sweep.subdir=seed$SEED"
+  step refiners$SEED $PY train.py -m sweep=handover experiment=handover_cpu seed=$SEED \
+    "${PSEED[@]}" "${EXTRA[@]}" hydra.sweep.dir="$OUT/sweep/seed$SEED" \
+    'hydra.sweep.subdir=${refiner.name}_robot_cond_${robot_cond}'
 done
 # Always rebuilt (seconds): Table I is PrediFlow (flow, robot_cond=true) against the predictor.
 $PY -m prediflow.report "$OUT/sweep" --out "$OUT/report" > "$OUT/logs/report.log" 2>&1

@@ -2,6 +2,10 @@
 # (docs/design.md §10). Built in stage "dlow" (what is served); training runs the stages in order.
 name: dlow
 ckpt: auto
+# The predictor's own training seed. null: trained from the seed of the first run that needs it and
+# cached for runs of every seed; an integer (e.g. seed=1 predictor.seed=1): trained from it and
+# cached under it, so a second seed varies the predictor as well (prediflow.models.build.predictor_seed).
+seed: null
 net:
   # Motion relative to the last observed pose, in metres as in the anchor (docs/design.md §3,
   # §10): beta, lambda_v, d_scale and the recon/KL balance below are DLow's H36M values for

@@ -2,6 +2,10 @@
 # completion. Anchor sizes for the 30 -> 120 frame (AMASS) setting: 13 layers, latent 512.
 name: transfusion
 ckpt: auto
+# The predictor's own training seed. null: trained from the seed of the first run that needs it and
+# cached for runs of every seed; an integer (e.g. seed=1 predictor.seed=1): trained from it and
+# cached under it, so a second seed varies the predictor as well (prediflow.models.build.predictor_seed).
+seed: null
 net:
   # Motion relative to the last observed pose, in units of 10 cm (about unit variance).
   data_scale: 0.1

@@ -114,6 +114,21 @@ def robot_conditioned(cfg: Any) -> bool:
     return bool(cfg.get("robot_cond", False)) and refiner.get("name") not in (None, "none")
 
 
+def predictor_seed(pcfg: Any) -> int | None:
+    """A predictor config's own training seed (``predictor.seed``), or None.
+
+    None (the default): the predictor is trained from the seed of the run that first needs it and
+    cached without the seed in its key, so runs of every seed share it. An int: it is trained
+    from that seed and keyed by it, so ``seed=1 predictor.seed=1`` varies the predictor too.
+    """
+    seed = (pcfg or {}).get("seed")
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ValueError(f"predictor.seed must be an integer or null, got {seed!r}")
+    return seed
+
+
 def build_predictor_net(pcfg: Any, dims: Dims | Mapping[str, Any]) -> nn.Module:
     """Build ``predictor.net`` for the data (a registered class, never an imported target)."""
     pcfg, dims = plain(pcfg), Dims.of(dims)

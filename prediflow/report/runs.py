@@ -53,7 +53,7 @@ REFINER_NAMES = {
     ("energy", False): "Energy Refiner",
 }
 # Config keys that differ between seeds of one experiment and so do not split groups.
-SEED_KEYS = ("seed",)
+SEED_KEYS = ("seed", "predictor_seed")
 # Provenance, not configuration: a re-evaluation of a checkpoint names the file it read.
 PROVENANCE_KEYS = ("ckpt",)
 

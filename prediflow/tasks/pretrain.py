@@ -14,6 +14,7 @@ Training styles (``predictor.train.mode``):
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import logging
@@ -43,7 +44,7 @@ from prediflow.lit.plateau import plateau_from_config
 from prediflow.lit.predictor_module import PredictorModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
 from prediflow.modelfile import save_model_file
-from prediflow.models.build import build_predictor_net, dims_of, plain
+from prediflow.models.build import build_predictor_net, dims_of, plain, predictor_seed
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.models.predictors.distill import Distiller, build_target_bank
 from prediflow.pipeline import PrediFlow
@@ -157,6 +158,34 @@ def fit_stage(
     return module.trained()
 
 
+def with_predictor_seed(cfg: DictConfig, pcfg: dict[str, Any]) -> DictConfig:
+    """``cfg`` with ``seed`` replaced by ``predictor.seed`` when that is set (a new config)."""
+    seed = predictor_seed(pcfg)
+    if seed is None or seed == int(cfg.seed):
+        return cfg
+    return OmegaConf.merge(cfg, {"seed": seed})
+
+
+@contextlib.contextmanager
+def predictor_seeded(pcfg: dict[str, Any], dm: Any) -> Iterator[None]:
+    """While training a predictor with its own ``seed``: every generator and the data module's
+    training windows and augmentation follow that seed; the data module's own seed is restored
+    after. Without a ``predictor.seed`` nothing changes (the run's seed governs, as before).
+    """
+    seed = predictor_seed(pcfg)
+    if seed is None:
+        yield
+        return
+    saved = dm.seed
+    dm.seed = seed
+    reseed(seed, dm)
+    try:
+        yield
+    finally:
+        dm.seed = saved
+        dm.reseed()
+
+
 def train_predictor(
     pcfg: dict[str, Any],
     cfg: DictConfig,
@@ -165,7 +194,25 @@ def train_predictor(
     loggers: list[Any] | None = None,
     callbacks: list[Any] | None = None,
 ) -> nn.Module:
-    """Train the predictor described by ``pcfg`` (a resolved ``predictor`` config)."""
+    """Train the predictor described by ``pcfg`` (a resolved ``predictor`` config).
+
+    Every stage starts from ``pcfg["seed"]`` when it is set (the initial weights and the training
+    windows too, whatever the run's seed), else from the run's seed.
+    """
+    with predictor_seeded(pcfg, dm):
+        return _train_predictor(
+            pcfg, with_predictor_seed(cfg, pcfg), dm, out_dir, loggers, callbacks
+        )
+
+
+def _train_predictor(
+    pcfg: dict[str, Any],
+    cfg: DictConfig,
+    dm: Any,
+    out_dir: Path,
+    loggers: list[Any] | None,
+    callbacks: list[Any] | None,
+) -> nn.Module:
     dims = dims_of(dm)
     tcfg = pcfg["train"]
     mode = tcfg.get("mode", "data")

@@ -17,7 +17,7 @@ from omegaconf import DictConfig
 from prediflow.evaluation import choose_shrink, evaluate_split, time_pipeline
 from prediflow.knn import DEFAULT_STRIDE, move_reference, reference_from_datamodule
 from prediflow.lit.heartbeat import ProgressLog
-from prediflow.models.build import robot_conditioned
+from prediflow.models.build import predictor_seed, robot_conditioned
 from prediflow.pipeline import PrediFlow
 from prediflow.report.summary import format_duration
 from prediflow.tasks.common import eval_device
@@ -133,6 +133,8 @@ def run_summary(cfg: DictConfig) -> dict[str, Any]:
         "predictor": cfg.predictor.name,
         "data": cfg.data.name,
         "seed": int(cfg.seed),
+        # The seed the predictor was trained from; None: a cached predictor shared by every seed.
+        "predictor_seed": predictor_seed(cfg.predictor),
         "n": int(cfg.eval.n),
         "m": int(cfg.eval.m),
         "n_steps": int(rnet.get("n_steps", 1)) if rnet else None,

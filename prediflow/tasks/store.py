@@ -50,6 +50,15 @@ def training_recipe(dm: Any) -> dict[str, Any]:
     }
 
 
+def without_null_seeds(cfg: dict[str, Any]) -> dict[str, Any]:
+    """``cfg`` without its ``seed: None`` entries, in nested mappings too (a new dict)."""
+    return {
+        k: without_null_seeds(v) if isinstance(v, dict) else v
+        for k, v in cfg.items()
+        if not (k == "seed" and v is None)
+    }
+
+
 def predictor_cache_path(
     pcfg: Any, cache_dir: str | Path, signature: str, recipe: dict[str, Any] | None = None
 ) -> Path:
@@ -57,9 +66,11 @@ def predictor_cache_path(
 
     The key hashes the resolved predictor config without ``ckpt`` and, when given, the data
     module's training recipe (:func:`training_recipe`), so any change of architecture, sizes or
-    training recipe gives another file.
+    training recipe gives another file. A ``seed: null`` (at any depth, e.g. a distilled
+    predictor's teacher) is left out of the key, so configs from before ``predictor.seed``
+    existed keep their files; an integer ``seed`` is part of the key.
     """
-    key = dict(plain(pcfg))
+    key = without_null_seeds(dict(plain(pcfg)))
     key.pop("ckpt", None)
     name = key.get("name", "predictor")
     if recipe is not None:

@@ -94,7 +94,8 @@ def test_diffusion_x0_error_refuses_a_non_diffusion_predictor(predictor_files, c
 
 def test_handover_experiment_runs_every_step_and_resumes(tmp_path) -> None:
     """scripts/handover_experiment.sh on synthetic pickles at tiny sizes: 2 predictor-only runs
-    and 12 refiner runs, the report with the ood per-phase table; a rerun skips every step."""
+    (seed 1 with its own predictor) and 12 refiner runs, the report with the ood per-phase
+    table; a rerun skips every step."""
     data = write_handover_pickles(tmp_path / "data", n_normal=10, n_variation=3)
     out = tmp_path / "out"
     env = {
@@ -114,11 +115,16 @@ def test_handover_experiment_runs_every_step_and_resumes(tmp_path) -> None:
     assert [str(r) for r in runs[:2]] == ["none/seed0", "none/seed1"] and len(runs) == 14
     metrics = json.loads((out / "sweep/seed1/gcn_robot_cond_False/metrics.json").read_text())
     assert metrics["config"]["seed"] == 1 and metrics["config"]["robot_cond"] is False
+    assert metrics["config"]["predictor_seed"] == 1
+    none0 = json.loads((out / "sweep/none/seed0/metrics.json").read_text())
+    assert none0["config"]["predictor_seed"] is None
+    cached = sorted(p.name for p in (tmp_path / "cache" / "predictors").glob("swiftdiff-*.pt"))
+    assert len(cached) == 2, cached  # the shared seed-0 predictor and seed 1's own
     assert any(k.startswith("group/") for k in metrics["ood"])
     assert "Per-event-type error" in (out / "report" / "ood" / "tables.md").read_text()
     again = subprocess.run(script, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
-    assert again.stdout.count("skip ") == 3  # predictor, seed0, seed1
+    assert again.stdout.count("skip ") == 4  # none0, refiners0, none1, refiners1
     missing = subprocess.run(
         script,
         cwd=ROOT,

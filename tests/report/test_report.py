@@ -152,11 +152,12 @@ def test_improvement_from_predictor_only_run(tmp_path: Path) -> None:
 
 
 def test_seeds_aggregate_to_mean_std(tmp_path: Path) -> None:
-    for seed, ade in ((0, 0.1), (1, 0.3)):
+    # Seed 1 also trained its own predictor (predictor_seed); seed 0 shares the cached one.
+    for seed, ade, pseed in ((0, 0.1, None), (1, 0.3, 1)):
         write_run(
             tmp_path,
             f"s{seed}",
-            {**CFG, "seed": seed},
+            {**CFG, "seed": seed, "predictor_seed": pseed},
             bmw(((ade, 0.4, 0.5),) * 4),
             baselines={"predictor": bmw(((0.4, 0.5, 0.6),) * 4)},
         )

@@ -111,6 +111,69 @@ def test_cache_key_follows_the_training_recipe_not_the_seed(tmp_path) -> None:
     assert path(dm(), pcfg | {"net": {"latent": 64}}) != ref
 
 
+def test_a_null_predictor_seed_keeps_the_old_cache_key_and_an_integer_one_is_keyed(
+    tmp_path,
+) -> None:
+    from prediflow.tasks.store import predictor_cache_path
+
+    teacher = {"name": "transfusion", "ckpt": "auto", "net": {"latent": 128}}
+    student = {"name": "swiftdiff", "ckpt": "auto", "net": {"latent": 64}, "teacher": teacher}
+
+    def path(cfg):
+        return predictor_cache_path(cfg, tmp_path, "sig")
+
+    legacy = path(student)  # a config from before predictor.seed existed
+    null = student | {"seed": None, "teacher": teacher | {"seed": None}}
+    assert path(null) == legacy, "seed: null (also the teacher's) must keep the cached files"
+    one = student | {"seed": 1, "teacher": teacher | {"seed": 1}}
+    two = student | {"seed": 2, "teacher": teacher | {"seed": 2}}
+    assert len({legacy, path(one), path(two)}) == 3
+
+
+def test_a_predictor_seed_decides_the_predictor_whatever_the_run_seed(tmp_path) -> None:
+    """``predictor.seed`` fixes the initial weights and the training windows of the predictor;
+    the run's own seed then changes nothing, and the data module gets its seed back."""
+    import torch
+    from omegaconf import OmegaConf
+
+    from prediflow.tasks.common import setup_data
+    from prediflow.tasks.pretrain import train_predictor
+
+    def trained(run_seed: int, pseed: int | None) -> dict:
+        cfg = compose_cfg(
+            "pretrain",
+            [
+                *tiny_overrides(tmp_path, tmp_path / "cache"),
+                "predictor=transfusion",
+                "+trainer.fast_dev_run=true",
+                f"seed={run_seed}",
+                f"predictor.seed={'null' if pseed is None else pseed}",
+            ],
+        )
+        dm = setup_data(cfg)
+        pcfg = OmegaConf.to_container(cfg.predictor, resolve=True)
+        net = train_predictor(pcfg, cfg, dm, tmp_path / f"out{run_seed}_{pseed}")
+        assert dm.seed == run_seed, "the data module keeps the run's seed"
+        return {k: v.clone() for k, v in net.state_dict().items()}
+
+    def same(a: dict, b: dict) -> bool:
+        return all(torch.equal(a[k], b[k]) for k in a)
+
+    a, b = trained(0, 1), trained(3, 1)
+    assert same(a, b), "predictor.seed=1 must give the same predictor in runs of seed 0 and 3"
+    assert not same(a, trained(0, 2))
+    assert not same(trained(0, None), trained(3, None)), "without it, the run's seed decides"
+
+
+def test_a_predictor_seed_must_be_an_integer() -> None:
+    from prediflow.models.build import predictor_seed
+
+    assert predictor_seed({"seed": None}) is None and predictor_seed({"seed": 4}) == 4
+    for bad in ("1", 1.5, True):
+        with pytest.raises(ValueError, match="predictor.seed"):
+            predictor_seed({"seed": bad})
+
+
 def test_a_stage_trains_on_its_own_batch_size_and_restores_the_runs(tmp_path) -> None:
     """DLow's mapping stage trains at its own batch size; the data module gets its own back."""
     import lightning as L
