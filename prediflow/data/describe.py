@@ -31,6 +31,10 @@ from prediflow.data.checks import check_trials
 
 log = logging.getLogger(__name__)
 
+#: The interaction probe's ridge penalties: each regression takes the best on val (the test
+#: split is then the held-out one). One fixed penalty overfits small real sets.
+PROBE_RIDGES = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
+
 
 def describe(dm: Any, with_checks: bool = True) -> dict[str, Any]:
     """Collect the statistics of a set-up datamodule into a dict.
@@ -38,8 +42,9 @@ def describe(dm: Any, with_checks: bool = True) -> dict[str, Any]:
     Args:
         dm: a set-up :class:`~prediflow.data.datamodule.HRCDataModule`.
         with_checks: run the data checks (``checks``: :func:`~prediflow.data.checks.check_trials`
-            of the human and the robot / partner stream over every trial) and, for the
-            simulator, its validation and interaction probe.
+            of the human and the robot / partner stream over every trial), for the simulator
+            its validation, and for data with a robot or partner stream the interaction probe
+            (:func:`~prediflow.data.probe.interaction_probe`).
 
     Returns:
         JSON-ready statistics (``render`` prints them).
@@ -91,18 +96,32 @@ def describe(dm: Any, with_checks: bool = True) -> dict[str, Any]:
         if robot is not None:
             checks["robot"] = robot
         out["checks"] = checks
+    all_trials = [t for ts in dm.trials.values() for t in ts]
     if with_checks and dm.name.startswith("hrc_sim"):
-        from prediflow.data.sim.probe import interaction_probe
         from prediflow.data.sim.validate import validate_trials
 
-        all_trials = [t for ts in dm.trials.values() for t in ts]
         log.info("simulator checks: motion plausibility of %d trials", len(all_trials))
         out["validation"] = validate_trials(all_trials)
-        log.info("simulator checks: interaction probe (ridge regressions, human vs + robot)")
+    if with_checks and dm.has_robot and all(t.robot is not None for t in all_trials):
+        from prediflow.data.probe import interaction_probe
+
+        log.info("interaction probe: ridge regressions, human-only vs + the %s", stream_word(dm))
         out["probe"] = interaction_probe(
-            all_trials, t_obs=dm.spec.t_obs, t_pred=dm.spec.t_pred, n_dct=dm.n_dct
+            all_trials,
+            t_obs=dm.spec.t_obs,
+            t_pred=dm.spec.t_pred,
+            n_dct=dm.n_dct,
+            stride=dm.stride,  # the evaluation's val / test / ood windows, so ADEs compare
+            ridge=PROBE_RIDGES if any(t.split == "val" for t in all_trials) else 1e-2,
         )
+        out["probe_stream"] = stream_word(dm)
     return out
+
+
+def stream_word(dm: Any) -> str:
+    """What the second stream is, in words: ``robot`` (the simulator, HRC data) or ``partner``
+    (human-human data such as the handovers, whose giver fills the robot slot)."""
+    return "partner" if "handover" in str(dm.name) else "robot"
 
 
 def compact_items(values: Mapping[str, Any], digits: int = 3) -> str:
@@ -120,29 +139,38 @@ def compact_items(values: Mapping[str, Any], digits: int = 3) -> str:
     return ", ".join(f"{k} {fmt(v)}" for k, v in values.items() if not isinstance(v, Mapping))
 
 
-def probe_lines(probe: Mapping[str, Any]) -> list[str]:
+def probe_lines(probe: Mapping[str, Any], stream: str = "robot") -> list[str]:
     """One line per probe split (ADE without / with the robot, relative gain) + per-event gains.
 
     Args:
-        probe: :func:`~prediflow.data.sim.probe.interaction_probe` output,
+        probe: :func:`~prediflow.data.probe.interaction_probe` output,
             ``{split: {"ade_human", "ade_robot", "gain", "n", "per_event": {event: {...}}}}``.
+        stream: what the second stream is called (``robot`` or ``partner``).
     """
     lines = []
     for split, row in probe.items():
         if not isinstance(row, Mapping) or "ade_human" not in row:
             continue
         lines.append(
-            f"  {split}: ADE human-only {row['ade_human']:.3f} m, with robot "
+            f"  {split}: ADE human-only {row['ade_human']:.3f} m, with {stream} "
             f"{row['ade_robot']:.3f} m, gain {100 * row['gain']:.1f} % ({row['n']} windows)"
+            + ridge_note(row)
         )
-    held = probe.get("heldout") or next(iter(probe.values()), {})
-    events = held.get("per_event") if isinstance(held, Mapping) else None
-    if events:
-        gains = ", ".join(f"{e} {100 * v['gain']:.1f} %" for e, v in events.items())
-        lines.append(
-            f"  gain by event ({'heldout' if 'heldout' in probe else 'first split'}): {gains}"
-        )
+    pooled = "heldout" if "heldout" in probe else next(iter(probe), None)
+    for split in dict.fromkeys([pooled, "ood"]):
+        row = probe.get(split) if split is not None else None
+        events = row.get("per_event") if isinstance(row, Mapping) else None
+        if events:
+            gains = ", ".join(f"{e} {100 * v['gain']:.1f} % ({v['n']})" for e, v in events.items())
+            lines.append(f"  gain by event ({split}): {gains}")
     return lines
+
+
+def ridge_note(row: Mapping[str, Any]) -> str:
+    """``", ridge 0.1 / 1"`` (human-only / with the second stream) where the probe says."""
+    if "ridge_human" not in row:
+        return ""
+    return f", ridge {row['ridge_human']:g} / {row['ridge_robot']:g}"
 
 
 def _pct(part: int, whole: int) -> str:
@@ -266,8 +294,11 @@ def render(stats: dict[str, Any], console: Console) -> None:
     if "validation" in stats:
         console.print(f"simulator checks: {compact_items(stats['validation'])}", soft_wrap=True)
     if "probe" in stats:
-        console.print("interaction probe (ridge regression, future ADE without / with the robot):")
-        for line in probe_lines(stats["probe"]):
+        stream = stats.get("probe_stream", "robot")
+        console.print(
+            f"interaction probe (ridge regression, future ADE without / with the {stream}):"
+        )
+        for line in probe_lines(stats["probe"], stream):
             console.print(line, soft_wrap=True)
 
 

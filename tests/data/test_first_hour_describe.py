@@ -51,7 +51,7 @@ def test_render_is_compact_and_human_readable() -> None:
     assert "test windows by event: assist 2, avoid 1" in text
     assert "simulator checks: bone_std_max 0.00265, n_handovers 24, ok yes" in text
     assert "heldout: ADE human-only 0.200 m, with robot 0.180 m, gain 10.0 % (100 windows)" in text
-    assert "gain by event (heldout): avoid 10.0 %, wait 10.0 %" in text
+    assert "gain by event (heldout): avoid 10.0 % (100), wait 10.0 % (100)" in text
     assert "{" not in text and len(text.splitlines()) < 25  # no raw JSON
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from prediflow.data import load_trials
+from prediflow.data.probe import interaction_probe
 from prediflow.data.sim import simulate_study
-from prediflow.data.sim.probe import interaction_probe
 from prediflow.data.sim.skeleton import JOINT_NAMES
 from prediflow.data.sim.study import assign_subjects
 from prediflow.data.sim.timeline import EVENT_NAMES

@@ -1,4 +1,4 @@
-"""Interaction probe: how much does the robot's past tell about the person's future?
+"""Interaction probe: how much does the robot's (or partner's) past tell about the person's future?
 
 Two ridge regressions on DCT features, fit on the training split and scored on held-out windows:
 
@@ -11,12 +11,16 @@ eigenvalue of the standardised Gram matrix times ``ridge``). The normal equation
 over chunks of windows, so the full study fits in memory. Scores use the project's ADE (per frame
 the L2 norm of the flattened 3J error, mean over frames, mean over windows). The per-event
 breakdown labels each window by the most interactive event among its future frames
-(``handover_r2h > handover_h2r > assist > avoid > wait > manipulate > idle``).
+(``handover_r2h > handover_h2r > assist > avoid > wait > manipulate > idle``, the simulator's
+labels); a window whose future frames carry none of those (e.g. the handover recordings'
+``approach`` / ``transfer`` / ``retreat`` phases) takes the label of most of its future frames,
+the rule of the evaluation's per-phase groups (:func:`prediflow.data.events.window_group`).
+Works on any data with a second stream: the simulator's robot or the handover giver.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import torch
@@ -46,16 +50,22 @@ def _chunks(
         f_h = to_dct(pad_last_frame(torch.from_numpy(hum[:, :t_obs]), T), n_dct)
         f_r = to_dct(pad_last_frame(torch.from_numpy(rob[:, :t_obs]), T), n_dct)
         y = (hum[:, t_obs:] - hum[:, t_obs - 1 : t_obs]).reshape(W, -1)  # (W, T_p * 3J)
-        labels = []
-        for i, s in part:
-            tr = trials[i]
-            present = (
-                set()
-                if tr.events is None
-                else {tr.event_names[e] for e in np.unique(tr.events[s + t_obs : s + T])}
-            )
-            labels.append(next((n for n in RANK if n in present), "idle"))
+        labels = [window_label(trials[i], s + t_obs, s + T) for i, s in part]
         yield f_h.reshape(W, -1).numpy(), f_r.reshape(W, -1).numpy(), y, labels
+
+
+def window_label(trial: Trial, start: int, stop: int) -> str:
+    """The label of frames ``[start, stop)`` of a trial (the predicted frames of a window).
+
+    The first of :data:`RANK` present there; else the label of most of those frames; ``idle``
+    for a trial without events.
+    """
+    if trial.events is None:
+        return "idle"
+    counts = np.bincount(trial.events[start:stop], minlength=len(trial.event_names))
+    present = {trial.event_names[e] for e in np.flatnonzero(counts)}
+    ranked = next((n for n in RANK if n in present), None)
+    return ranked if ranked is not None else trial.event_names[int(counts.argmax())]
 
 
 class _Ridge:
@@ -97,7 +107,7 @@ def interaction_probe(
     t_pred: int = 120,
     n_dct: int = 20,
     stride: int = 30,
-    ridge: float = 1e-2,
+    ridge: float | Sequence[float] = 1e-2,
 ) -> dict:
     """Compare a robot-informed and a human-only linear predictor on held-out windows.
 
@@ -107,16 +117,27 @@ def interaction_probe(
         t_pred: predicted frames.
         n_dct: DCT coefficients kept of the padded observation.
         stride: window stride of the held-out windows (training windows use ``stride // 3``).
-        ridge: penalty relative to the number of training windows (features standardised).
+        ridge: penalty relative to the number of training windows (features standardised), or
+            several: each of the two regressions then takes the one with the lowest ADE on the
+            ``val`` windows (so read ``test``, not ``val`` or ``heldout``, as held out). A small
+            training set with many features (the handover recordings: ~1000 windows, 3480
+            features) overfits at a penalty that suits the simulated study.
 
     Returns:
         ``{split: {"ade_human", "ade_robot", "gain" (= 1 - ade_robot / ade_human), "n",
-        "per_event": {label: {same keys}}}}`` for ``val``, ``test`` and ``heldout`` (both
-        pooled); splits without trials are left out.
+        "ridge_human", "ridge_robot", "per_event": {label: {same keys but the ridges}}}}``
+        for ``val``, ``test``, ``heldout`` (the two pooled) and ``ood`` (recordings never
+        trained on, where the data have them); splits without trials are left out.
+        ``per_event`` lists :data:`RANK` labels first, in that order, then the others in the
+        order of the trials' label vocabulary.
 
     Raises:
-        ValueError: without training trials or robot streams.
+        ValueError: without training trials or robot streams, or with several penalties and
+            no ``val`` trials to choose among them.
     """
+    ridges = [float(ridge)] if isinstance(ridge, int | float) else [float(r) for r in ridge]
+    if not ridges:
+        raise ValueError("interaction_probe needs at least one ridge penalty")
     train = [t for t in trials if t.split == "train"]
     if not train:
         raise ValueError("interaction_probe needs training trials")
@@ -129,15 +150,33 @@ def interaction_probe(
             fit_r = _Ridge(f_h.shape[1] + f_r.shape[1], y.shape[1])
         fit_h.add(f_h, y)
         fit_r.add(np.concatenate([f_h, f_r], 1), y)
-    fit_h.solve(ridge)
-    fit_r.solve(ridge)
+    chosen = {"human": ridges[0], "robot": ridges[0]}
+    if len(ridges) > 1:
+        val = [t for t in trials if t.split == "val"]
+        if not val:
+            raise ValueError("interaction_probe: choosing among ridge penalties needs val trials")
+        chunks = list(_chunks(val, t_obs, t_pred, stride, n_dct))
+        for name, fit, features in (
+            ("human", fit_h, lambda f_h, f_r: f_h),
+            ("robot", fit_r, lambda f_h, f_r: np.concatenate([f_h, f_r], 1)),
+        ):
+            scores = []
+            for r in ridges:
+                fit.solve(r)
+                err = [
+                    _ade(fit.predict(features(f_h, f_r)), y, t_pred) for f_h, f_r, y, _ in chunks
+                ]
+                scores.append(float(np.concatenate(err).mean()))
+            chosen[name] = ridges[int(np.argmin(scores))]
+    fit_h.solve(chosen["human"])
+    fit_r.solve(chosen["robot"])
 
     def summary(e_h: np.ndarray, e_r: np.ndarray) -> dict:
         h, r = float(e_h.mean()), float(e_r.mean())
         return {"ade_human": h, "ade_robot": r, "gain": 1.0 - r / h, "n": len(e_h)}
 
     out, pooled = {}, {"h": [], "r": [], "lab": []}
-    for split in ("val", "test"):
+    for split in ("val", "test", "ood"):
         held = [t for t in trials if t.split == split]
         if not held:
             continue
@@ -146,9 +185,10 @@ def interaction_probe(
             e_h.append(_ade(fit_h.predict(f_h), y, t_pred))
             e_r.append(_ade(fit_r.predict(np.concatenate([f_h, f_r], 1)), y, t_pred))
             lab += labels
-        pooled["h"] += e_h
-        pooled["r"] += e_r
-        pooled["lab"] += lab
+        if split != "ood":
+            pooled["h"] += e_h
+            pooled["r"] += e_r
+            pooled["lab"] += lab
         out[split] = (np.concatenate(e_h), np.concatenate(e_r), np.array(lab))
     if pooled["h"]:
         out["heldout"] = (
@@ -156,11 +196,16 @@ def interaction_probe(
             np.concatenate(pooled["r"]),
             np.array(pooled["lab"]),
         )
+    vocabulary = [n for t in trials for n in (t.event_names or ())]
+    order = list(dict.fromkeys([*RANK, *vocabulary]))
     result = {}
-    for split, (e_h, e_r, lab) in out.items():
-        res = summary(e_h, e_r)
+    for split in ("val", "test", "heldout", "ood"):
+        if split not in out:
+            continue
+        e_h, e_r, lab = out[split]
+        res = summary(e_h, e_r) | {"ridge_human": chosen["human"], "ridge_robot": chosen["robot"]}
         res["per_event"] = {
-            n: summary(e_h[lab == n], e_r[lab == n]) for n in RANK if (lab == n).any()
+            n: summary(e_h[lab == n], e_r[lab == n]) for n in order if (lab == n).any()
         }
         result[split] = res
     return result
