@@ -38,6 +38,10 @@ ckpt_path: null
 # every epoch), or straight to the evaluation when prediflow.pt of the same config is complete.
 # false: always train from scratch.
 resume: auto
+# Start the refiner from the refiner of a pipeline model file (a warm start), e.g. refiner=meanflow
+# from a refiner=flow run's checkpoints/prediflow.pt: tensors the file lacks keep their init,
+# alpha comes with the weights. Same data required. null: from scratch.
+init_refiner: null
 # Stop the refiner's training once its val curve is flat: the best val
 # value of the last window_frac of training is < tol below the best before it (the project's
 # convergence criterion, prediflow/metrics/convergence.py), never before min_frac of the planned

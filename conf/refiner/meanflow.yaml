@@ -16,6 +16,10 @@ net:
   # Share of training pairs with r = t (plain flow matching of the instantaneous velocity); the
   # rest have t < r and train the average velocity. The paper's default is 0.75.
   equal_frac: 0.75
+  # Share of training pairs with the whole interval (t, r) = (0, 1), the one-step sampler's own
+  # (0: the paper's sampling; at most 1 - equal_frac). With init_refiner=<a flow run's model
+  # file> it is the short-budget recipe of docs/results.md ("MeanFlow from a flow refiner").
+  boundary_frac: 0.0
   # Training times: logit_normal (sigmoid of N(time_mu, time_sigma^2)) or uniform. time_mu is in
   # prediflow's time (t = 1 data): the paper's lognorm(-0.4, 1.0) (its t = 1 is noise) is 0.4.
   time_dist: logit_normal

@@ -83,6 +83,7 @@ def sample_interval_times(
     mu: float = 0.4,
     sigma: float = 1.0,
     *,
+    boundary_frac: float = 0.0,
     dtype: torch.dtype = torch.float32,
     device: torch.device | str | None = None,
     generator: torch.Generator | None = None,
@@ -92,18 +93,27 @@ def sample_interval_times(
     Two times are drawn from :func:`sample_base_times`; ``t`` is the smaller and ``r`` the
     larger. Exactly ``round(equal_frac * B)`` rows, at random positions, get ``r = t`` (flow
     matching of the instantaneous velocity); the paper's default is 75 % (it ablates the share
-    of ``r != t`` pairs: 0 % fails in one step, 25 % is best).
+    of ``r != t`` pairs: 0 % fails in one step, 25 % is best). Another ``round(boundary_frac *
+    B)`` rows get the whole interval ``(t, r) = (0, 1)``: the one-step sampler's own interval,
+    which two independent times almost never span (prediflow's choice for short budgets, after
+    Kim et al. 2025, arXiv 2511.19065: long intervals are what one step needs).
 
     Args:
         batch: B.
         equal_frac: share of pairs with ``r = t``, in [0, 1].
         dist, mu, sigma: the time distribution (:func:`sample_base_times`).
+        boundary_frac: share of pairs ``(0, 1)``, in [0, 1 - equal_frac].
 
     Returns:
         ``(t, r)``, each (B,), with ``0 <= t <= r <= 1``.
     """
     if not 0.0 <= equal_frac <= 1.0:
         raise ValueError(f"equal_frac must be in [0, 1], got {equal_frac}")
+    if not 0.0 <= boundary_frac <= 1.0 - equal_frac:
+        raise ValueError(
+            f"boundary_frac must be in [0, 1 - equal_frac = {1.0 - equal_frac:g}], "
+            f"got {boundary_frac}"
+        )
     kw = dict(dtype=dtype, device=device, generator=generator)
     a = sample_base_times(batch, dist, mu, sigma, **kw)  # (B,)
     b = sample_base_times(batch, dist, mu, sigma, **kw)  # (B,)
@@ -112,7 +122,12 @@ def sample_interval_times(
     perm = torch.randperm(batch, device=device, generator=generator)
     equal = torch.zeros(batch, dtype=torch.bool, device=t.device)
     equal[perm[:n_equal].to(t.device)] = True
-    return t, torch.where(equal, t, r)
+    r = torch.where(equal, t, r)
+    n_boundary = int(round(boundary_frac * batch))
+    if n_boundary:
+        whole = perm[n_equal : n_equal + n_boundary].to(t.device)
+        t, r = t.index_fill(0, whole, 0.0), r.index_fill(0, whole, 1.0)
+    return t, r
 
 
 def mean_flow_target(

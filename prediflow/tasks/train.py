@@ -18,6 +18,7 @@ import lightning as L
 import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig
+from torch import nn
 from torch.utils.data import DataLoader
 
 from prediflow.lit.distributed import (
@@ -30,7 +31,7 @@ from prediflow.lit.distributed import (
 from prediflow.lit.plateau import plateau_from_config
 from prediflow.lit.refiner_module import RefinerModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
-from prediflow.modelfile import load_model_file, save_model_file
+from prediflow.modelfile import check_data_signature, load_model_file, save_model_file
 from prediflow.models.build import build_refiner_net, dims_of, plain, robot_conditioned
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.pipeline import Deployment, PrediFlow
@@ -54,7 +55,7 @@ from prediflow.tasks.common import (
 )
 from prediflow.tasks.pretrain import obtain_predictor
 from prediflow.tasks.scoring import evaluate_model, run_summary
-from prediflow.tasks.store import stage_convergence
+from prediflow.tasks.store import stage_convergence, without_null_seeds
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +88,43 @@ def build_pipeline(cfg: DictConfig, dm: Any, predictor: FrozenPredictor) -> Pred
         robot_cond,
         deploy=Deployment.from_config(plain(cfg.get("deploy"))),
     )
+
+
+def init_refiner_from(refiner: nn.Module, path: str | Path, signature: str) -> list[str]:
+    """Start ``refiner`` from the refiner weights of a pipeline model file (a warm start).
+
+    For a refiner that extends another one's network, e.g. ``refiner=meanflow`` from a
+    ``refiner=flow`` run: the keys the file lacks (MeanFlow's interval embedding) keep their
+    initialisation and are returned (and logged); α comes with the weights when the file has
+    one. A resumed run reads its own checkpoint after this, so resumption is unchanged.
+
+    Raises:
+        ValueError: the file is not a pipeline model file with a refiner, was trained on other
+            data, or holds keys this refiner does not have or of other shapes.
+    """
+    blob = load_model_file(path)
+    state = blob.get("refiner")
+    if blob.get("kind") != "pipeline" or not state:
+        raise ValueError(f"init_refiner={path}: not a pipeline model file with a refiner")
+    check_data_signature(blob, signature, path)
+    own = refiner.state_dict()
+    unexpected = sorted(set(state) - set(own))
+    shapes = sorted(k for k in state if k in own and own[k].shape != state[k].shape)
+    if unexpected or shapes:
+        raise ValueError(
+            f"init_refiner={path} does not fit this refiner: keys it does not have "
+            f"{unexpected[:5]}, keys of other shapes {shapes[:5]}"
+        )
+    missing = sorted(set(own) - set(state))
+    refiner.load_state_dict(state, strict=False)
+    log.info(
+        "refiner initialised from %s (%d tensors; %d kept their init: %s)",
+        path,
+        len(state),
+        len(missing),
+        ", ".join(missing[:4]) + (" ..." if len(missing) > 4 else ""),
+    )
+    return missing
 
 
 def build_module(cfg: DictConfig, model: PrediFlow, dm: Any) -> RefinerModule:
@@ -173,6 +211,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     check_data(cfg, dm)
     model = build_pipeline(cfg, dm, build_predictor(cfg, dm))
     refiner = model.refiner
+    if refiner is not None and cfg.get("init_refiner"):
+        init_refiner_from(refiner, cfg.init_refiner, dm.signature())
     objects: dict[str, Any] = {"datamodule": dm, "model": model}
     loggers: list[Any] = []
     eval_model = model
@@ -251,9 +291,24 @@ def plateau_callbacks(cfg: DictConfig) -> list[Any]:
 _NOT_TRAINING = ("ckpt_path", "resume", "paths", "logger", "callbacks", "eval", "task_name")
 
 
+# Entries added after runs were made: at null they are left out of the hash, so those runs keep
+# their fingerprints (and resume or re-evaluate instead of retraining).
+_NEUTRAL_WHEN_NULL = ("init_refiner",)
+
+
 def training_fingerprint(cfg: dict[str, Any]) -> str:
-    """Hash of the resolved config entries a refiner run's training depends on."""
-    return config_hash({k: v for k, v in cfg.items() if k not in _NOT_TRAINING})
+    """Hash of the resolved config entries a refiner run's training depends on.
+
+    ``seed: null`` entries at any depth (``predictor.seed``) and the top-level entries of
+    ``_NEUTRAL_WHEN_NULL`` at null are not hashed: the runs made before they existed keep
+    their fingerprints.
+    """
+    kept = {
+        k: v
+        for k, v in cfg.items()
+        if k not in _NOT_TRAINING and not (k in _NEUTRAL_WHEN_NULL and v is None)
+    }
+    return config_hash(without_null_seeds(kept))
 
 
 def finished_model(path: Path, fingerprint: str, signature: str) -> dict[str, Any] | None:

@@ -81,6 +81,8 @@ class MeanFlowRefiner(FlowRefiner):
         adaptive_p: power of the adaptive weight ``(||err||^2 + c)^-p`` (paper 1.0; 0 = plain
             squared error).
         adaptive_c: its constant ``c`` (paper 1e-3).
+        boundary_frac: share of training pairs with the whole interval ``(t, r) = (0, 1)``,
+            the one-step sampler's (:func:`sample_interval_times`; 0 = the paper's sampling).
     """
 
     def __init__(
@@ -102,6 +104,7 @@ class MeanFlowRefiner(FlowRefiner):
         time_sigma: float = 1.0,
         adaptive_p: float = 1.0,
         adaptive_c: float = 1e-3,
+        boundary_frac: float = 0.0,
     ) -> None:
         super().__init__(
             n_dct,
@@ -129,7 +132,11 @@ class MeanFlowRefiner(FlowRefiner):
             raise ValueError(
                 f"need adaptive_p >= 0 and adaptive_c > 0, got {adaptive_p}, {adaptive_c}"
             )
-        self.equal_frac = float(equal_frac)
+        if not 0.0 <= boundary_frac <= 1.0 - equal_frac:
+            raise ValueError(
+                f"boundary_frac must be in [0, 1 - equal_frac], got {boundary_frac!r}"
+            )
+        self.equal_frac, self.boundary_frac = float(equal_frac), float(boundary_frac)
         self.time_dist, self.time_mu, self.time_sigma = (
             time_dist,
             float(time_mu),
@@ -165,6 +172,7 @@ class MeanFlowRefiner(FlowRefiner):
             self.time_dist,
             self.time_mu,
             self.time_sigma,
+            boundary_frac=self.boundary_frac,
             dtype=x1.dtype,
             device=x1.device,
         )  # (B,), (B,)
