@@ -107,6 +107,7 @@ def init_refiner_from(refiner: nn.Module, path: str | Path, signature: str) -> l
     if blob.get("kind") != "pipeline" or not state:
         raise ValueError(f"init_refiner={path}: not a pipeline model file with a refiner")
     check_data_signature(blob, signature, path)
+    state = refiner.warm_start_state(state)
     own = refiner.state_dict()
     unexpected = sorted(set(state) - set(own))
     shapes = sorted(k for k in state if k in own and own[k].shape != state[k].shape)

@@ -236,6 +236,14 @@ class Refiner(nn.Module, ABC):
             raise ValueError(f"alpha must be finite and positive, got {value}")
         self.alpha.fill_(value)
 
+    def warm_start_state(self, state: dict[str, Tensor]) -> dict[str, Tensor]:
+        """Another refiner's state dict, renamed for this one (``init_refiner``).
+
+        Identity here; a refiner that wraps a module of the network it extends renames its keys
+        (:meth:`MeanFlowRefiner.warm_start_state`).
+        """
+        return state
+
     def _checked_alpha(self) -> Tensor:
         if not torch.isfinite(self.alpha):
             raise RuntimeError(

@@ -145,6 +145,19 @@ class MeanFlowRefiner(FlowRefiner):
         self.adaptive_p, self.adaptive_c = float(adaptive_p), float(adaptive_c)
         self.net.time_embed = IntervalTimeEmbedding(self.net.time_embed, t_scale)
 
+    def warm_start_state(self, state: dict[str, Tensor]) -> dict[str, Tensor]:
+        """A :class:`FlowRefiner`'s state for this refiner: its time embedding becomes
+        :class:`IntervalTimeEmbedding`'s ``time``; the interval's ``gap`` keeps its zero init,
+        so the warm-started network starts as the flow refiner it came from."""
+        flow_prefix, here = "net.time_embed.", "net.time_embed.time."
+        renamed = {}
+        for key, value in state.items():
+            wrapped = key.startswith(flow_prefix) and not key.startswith(
+                (here, "net.time_embed.gap.")
+            )
+            renamed[here + key[len(flow_prefix) :] if wrapped else key] = value
+        return renamed
+
     def average_velocity(
         self,
         y_t: Tensor,
