@@ -92,6 +92,39 @@ def test_interval_times() -> None:
         sample_base_times(8, "beta")
 
 
+def test_boundary_pairs_span_the_whole_interval_and_leave_the_other_draws() -> None:
+    plain = sample_interval_times(16, 0.5, generator=torch.Generator().manual_seed(3))
+    t, r = sample_interval_times(
+        16, 0.5, boundary_frac=0.25, generator=torch.Generator().manual_seed(3)
+    )
+    whole = (t == 0) & (r == 1)
+    assert int(whole.sum()) == 4 and int((t == r).sum()) == 8  # 0.25 B and 0.5 B rows
+    torch.testing.assert_close(t[~whole], plain[0][~whole])  # the same draws elsewhere
+    torch.testing.assert_close(r[~whole], plain[1][~whole])
+    assert bool((plain[0] == plain[1])[whole].logical_not().all()), "boundary rows had r != t"
+    with pytest.raises(ValueError, match="boundary_frac"):
+        sample_interval_times(8, 0.75, boundary_frac=0.5)
+
+
+def test_a_flow_refiners_weights_start_meanflow_as_that_flow_refiner() -> None:
+    """init_refiner from a flow run: the interval embedding's zero init makes u(z, r, t) the
+    flow's velocity v(z, t) for every r, so the warm start begins where the flow refiner is."""
+    torch.manual_seed(0)
+    flow = _perturbed(FlowRefiner(L, D, 3, **NET)).eval()
+    flow.set_alpha(2.0)
+    mf = MeanFlowRefiner(L, D, 3, **NET).eval()
+    missing, unexpected = mf.load_state_dict(mf.warm_start_state(flow.state_dict()), strict=False)
+    assert not unexpected and {k.split(".gap.")[0] for k in missing} == {"net.time_embed"}
+    y_init, h, cr, z = (torch.randn(3, L, k) for k in (D, D, 3, D))
+    t = torch.tensor([0.0, 0.3, 0.9])
+    v = flow.velocity(z, t, y_init, h, cr)
+    torch.testing.assert_close(mf.velocity(z, t, y_init, h, cr), v)
+    torch.testing.assert_close(mf.average_velocity(z, torch.ones(3), t, y_init, h, cr), v)
+    assert float(mf.alpha) == 2.0
+    with pytest.raises(RuntimeError, match="Missing key"):  # the flow file lacks the gap
+        MeanFlowRefiner(L, D, 3, **NET).load_state_dict(flow.state_dict())
+
+
 def test_adaptive_loss_weights() -> None:
     err = torch.tensor([[3.0, 4.0], [0.0, 1.0]], requires_grad=True)  # ||err||^2 = 25, 1
     torch.testing.assert_close(adaptive_loss(err, p=0.0), torch.tensor(13.0))

@@ -145,3 +145,56 @@ def test_train_then_evaluate_round_trip(tmp_path, cache_dir) -> None:
     multi, _ = evaluate(cfg)
     assert multi["config"]["n_steps"] == 4 and multi["config"]["agg"] == "all"
     assert (tmp_path / "eval2" / "metrics.json").is_file()
+
+
+def test_init_refiner_warm_starts_meanflow_from_a_flow_model_file(tmp_path, cache_dir) -> None:
+    """init_refiner: a flow run's refiner starts MeanFlow (the interval embedding keeps its
+    init); a file of another refiner or of other data is refused, naming what is wrong."""
+    from prediflow.modelfile import save_model_file
+    from prediflow.models.build import build_refiner_net, dims_of
+    from prediflow.tasks.common import setup_data
+    from prediflow.tasks.train import init_refiner_from
+    from tests.helpers import write_tiny_model
+
+    flow_file = write_tiny_model(tmp_path / "flow.pt", tmp_path / "run", cache_dir)
+    cfg = compose_cfg("train", [*tiny_overrides(tmp_path / "mf", cache_dir), "refiner=meanflow"])
+    dm = setup_data(cfg)
+    meanflow = build_refiner_net(cfg.refiner, dims_of(dm), True)
+    missing = init_refiner_from(meanflow, flow_file, dm.signature())
+    assert missing and all(k.startswith("net.time_embed.gap.") for k in missing)
+    flow_state = load_model_file(flow_file)["refiner"]
+    got = meanflow.state_dict()
+    assert torch.equal(
+        got["net.time_embed.time.mlp.0.weight"], flow_state["net.time_embed.mlp.0.weight"]
+    )
+    assert float(got["alpha"]) == 1.0  # alpha travels with the weights
+    with pytest.raises(ValueError, match="signature"):
+        init_refiner_from(meanflow, flow_file, "another-data")
+    gcn_cfg = compose_cfg("train", [*tiny_overrides(tmp_path / "gcn", cache_dir), "refiner=gcn"])
+    gcn = build_refiner_net(gcn_cfg.refiner, dims_of(dm), True)
+    gcn_file = save_model_file(
+        tmp_path / "gcn.pt", "pipeline", {}, dm.signature(), dims_of(dm), meanflow, gcn
+    )
+    with pytest.raises(ValueError, match="does not fit this refiner"):
+        init_refiner_from(meanflow, gcn_file, dm.signature())
+
+
+def test_new_keys_at_null_keep_the_fingerprints_of_older_runs() -> None:
+    """predictor.seed and init_refiner at null: runs made before they existed still resume
+    (or only re-evaluate) instead of retraining."""
+    from prediflow.tasks.train import training_fingerprint
+
+    old = {
+        "seed": 0,
+        "refiner": {"name": "flow"},
+        "predictor": {"name": "swiftdiff", "teacher": {}},
+    }
+    new = {
+        **old,
+        "init_refiner": None,
+        "predictor": {"name": "swiftdiff", "seed": None, "teacher": {"seed": None}},
+    }
+    assert training_fingerprint(new) == training_fingerprint(old)
+    assert training_fingerprint({**new, "init_refiner": "flow.pt"}) != training_fingerprint(old)
+    seeded = {**new, "predictor": {"name": "swiftdiff", "seed": 1, "teacher": {"seed": 1}}}
+    assert training_fingerprint(seeded) != training_fingerprint(old)

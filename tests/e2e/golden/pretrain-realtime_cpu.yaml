@@ -90,6 +90,7 @@ predictor:
   teacher:
     name: transfusion
     ckpt: auto
+    seed: null
     net:
       data_scale: 0.1
       _target_: prediflow.models.predictors.transfusion.TransFusion
@@ -117,6 +118,7 @@ predictor:
         min_frac: 0.25
   name: swiftdiff
   ckpt: auto
+  seed: null
   net:
     data_scale: 0.1
     _target_: prediflow.models.predictors.swiftdiff.SwiftDiff

@@ -74,6 +74,7 @@ predictor:
   teacher:
     name: transfusion
     ckpt: auto
+    seed: null
     net:
       data_scale: 0.1
       _target_: prediflow.models.predictors.transfusion.TransFusion
@@ -97,6 +98,7 @@ predictor:
       plateau: null
   name: swiftdiff
   ckpt: auto
+  seed: null
   net:
     data_scale: 0.1
     _target_: prediflow.models.predictors.swiftdiff.SwiftDiff

@@ -5,6 +5,7 @@ robot_cond: true
 agg: mean
 ckpt_path: null
 resume: auto
+init_refiner: null
 plateau_stop: null
 predictor_plateau_stop: null
 optim:
@@ -92,6 +93,7 @@ predictor:
   teacher:
     name: transfusion
     ckpt: auto
+    seed: null
     net:
       data_scale: 0.1
       _target_: prediflow.models.predictors.transfusion.TransFusion
@@ -115,6 +117,7 @@ predictor:
       plateau: null
   name: swiftdiff
   ckpt: auto
+  seed: null
   net:
     data_scale: 0.1
     _target_: prediflow.models.predictors.swiftdiff.SwiftDiff

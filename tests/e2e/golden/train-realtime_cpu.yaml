@@ -5,6 +5,7 @@ robot_cond: true
 agg: mean
 ckpt_path: null
 resume: auto
+init_refiner: null
 plateau_stop:
   monitor: val/ade_median
   window_frac: 0.25
@@ -100,6 +101,7 @@ predictor:
   teacher:
     name: transfusion
     ckpt: auto
+    seed: null
     net:
       data_scale: 0.1
       _target_: prediflow.models.predictors.transfusion.TransFusion
@@ -127,6 +129,7 @@ predictor:
         min_frac: 0.25
   name: swiftdiff
   ckpt: auto
+  seed: null
   net:
     data_scale: 0.1
     _target_: prediflow.models.predictors.swiftdiff.SwiftDiff
