@@ -20,6 +20,9 @@ net:
   # (0: the paper's sampling; at most 1 - equal_frac). With init_refiner=<a flow run's model
   # file> it is the short-budget recipe of docs/results.md ("MeanFlow from a flow refiner").
   boundary_frac: 0.0
+  # The JVP's tangent: conditional (x1 - x0, the paper's) or model (the network's own
+  # instantaneous velocity, the improved MeanFlow's, arXiv 2512.02012).
+  tangent: conditional
   # Training times: logit_normal (sigmoid of N(time_mu, time_sigma^2)) or uniform. time_mu is in
   # prediflow's time (t = 1 data): the paper's lognorm(-0.4, 1.0) (its t = 1 is noise) is 0.4.
   time_dist: logit_normal

@@ -33,7 +33,7 @@ from prediflow.data.catalog import load_source, source_key
 from prediflow.data.events import window_group
 from prediflow.data.multimodal import multimodal_index
 from prediflow.data.trial import SPLITS, Trial, missing_split_message, trials_digest
-from prediflow.data.windows import WindowSpec, fixed_windows, random_windows
+from prediflow.data.windows import WindowSpec, evenly_kept, fixed_windows, random_windows
 from prediflow.ops.transforms import augment
 
 log = logging.getLogger(__name__)
@@ -260,10 +260,7 @@ class HRCDataModule(L.LightningDataModule):
                 raise ValueError(
                     f"dataset {self.name!r}: no {split} trial is {self.spec.total} frames long"
                 )
-            if self.max_eval_windows is not None and len(win) > self.max_eval_windows:
-                keep = np.linspace(0, len(win) - 1, self.max_eval_windows).round().astype(int)
-                win = win[np.unique(keep)]
-            self.eval_windows[split] = win
+            self.eval_windows[split] = evenly_kept(win, self.max_eval_windows)
 
     def _check(self, trials: list[Trial]) -> None:
         first = trials[0]

@@ -111,7 +111,9 @@ def describe(dm: Any, with_checks: bool = True) -> dict[str, Any]:
             t_obs=dm.spec.t_obs,
             t_pred=dm.spec.t_pred,
             n_dct=dm.n_dct,
-            stride=dm.stride,  # the evaluation's val / test / ood windows, so ADEs compare
+            # the evaluation's val / test / ood windows, so the ADEs compare with its tables
+            stride=dm.stride,
+            max_windows=dm.max_eval_windows,
             ridge=PROBE_RIDGES if any(t.split == "val" for t in all_trials) else 1e-2,
         )
         out["probe_stream"] = stream_word(dm)

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from prediflow.data.trial import Trial
-from prediflow.data.windows import fixed_windows
+from prediflow.data.windows import evenly_kept, fixed_windows
 from prediflow.ops.dct import to_dct
 from prediflow.ops.padding import pad_last_frame
 
@@ -34,11 +34,17 @@ RANK = ("handover_r2h", "handover_h2r", "assist", "avoid", "wait", "manipulate",
 
 
 def _chunks(
-    trials: list[Trial], t_obs: int, t_pred: int, stride: int, n_dct: int, chunk: int = 2048
+    trials: list[Trial],
+    t_obs: int,
+    t_pred: int,
+    stride: int,
+    n_dct: int,
+    chunk: int = 2048,
+    max_windows: int | None = None,
 ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]]:
     """Yield ``(human features, robot features, future offsets, labels)`` per chunk of windows."""
     T = t_obs + t_pred
-    idx = fixed_windows(trials, T, stride)  # (W, 2)
+    idx = evenly_kept(fixed_windows(trials, T, stride), max_windows)  # (W, 2)
     if len(idx) == 0:
         raise ValueError(f"no trial is long enough for a window of {T} frames")
     for c in range(0, len(idx), chunk):
@@ -108,6 +114,7 @@ def interaction_probe(
     n_dct: int = 20,
     stride: int = 30,
     ridge: float | Sequence[float] = 1e-2,
+    max_windows: int | None = None,
 ) -> dict:
     """Compare a robot-informed and a human-only linear predictor on held-out windows.
 
@@ -122,6 +129,8 @@ def interaction_probe(
             ``val`` windows (so read ``test``, not ``val`` or ``heldout``, as held out). A small
             training set with many features (the handover recordings: ~1000 windows, 3480
             features) overfits at a penalty that suits the simulated study.
+        max_windows: at most this many windows per held-out split, kept evenly as the
+            evaluation keeps them (``data.max_eval_windows``; None: all).
 
     Returns:
         ``{split: {"ade_human", "ade_robot", "gain" (= 1 - ade_robot / ade_human), "n",
@@ -155,7 +164,7 @@ def interaction_probe(
         val = [t for t in trials if t.split == "val"]
         if not val:
             raise ValueError("interaction_probe: choosing among ridge penalties needs val trials")
-        chunks = list(_chunks(val, t_obs, t_pred, stride, n_dct))
+        chunks = list(_chunks(val, t_obs, t_pred, stride, n_dct, max_windows=max_windows))
         for name, fit, features in (
             ("human", fit_h, lambda f_h, f_r: f_h),
             ("robot", fit_r, lambda f_h, f_r: np.concatenate([f_h, f_r], 1)),
@@ -181,7 +190,9 @@ def interaction_probe(
         if not held:
             continue
         e_h, e_r, lab = [], [], []
-        for f_h, f_r, y, labels in _chunks(held, t_obs, t_pred, stride, n_dct):
+        for f_h, f_r, y, labels in _chunks(
+            held, t_obs, t_pred, stride, n_dct, max_windows=max_windows
+        ):
             e_h.append(_ade(fit_h.predict(f_h), y, t_pred))
             e_r.append(_ade(fit_r.predict(np.concatenate([f_h, f_r], 1)), y, t_pred))
             lab += labels

@@ -60,6 +60,17 @@ def fixed_windows(trials: list[Trial], window: int, stride: int) -> np.ndarray:
     return np.concatenate(rows) if rows else np.zeros((0, 2), dtype=np.int64)
 
 
+def evenly_kept(windows: np.ndarray, max_windows: int | None) -> np.ndarray:
+    """At most ``max_windows`` of ``windows`` (W, ...), evenly spaced, first and last kept.
+
+    The evaluation's subsampling of a split (``data.max_eval_windows``); None keeps all.
+    """
+    if max_windows is None or len(windows) <= max_windows:
+        return windows
+    keep = np.linspace(0, len(windows) - 1, max_windows).round().astype(int)
+    return windows[np.unique(keep)]
+
+
 def random_windows(
     trials: list[Trial], window: int, n: int, rng: np.random.Generator
 ) -> np.ndarray:

@@ -131,7 +131,12 @@ def sample_interval_times(
 
 
 def mean_flow_target(
-    u_fn: AverageVelocityFn, z: Tensor, r: Tensor, t: Tensor, v: Tensor
+    u_fn: AverageVelocityFn,
+    z: Tensor,
+    r: Tensor,
+    t: Tensor,
+    v: Tensor,
+    tangent: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
     """Evaluate ``u(z, r, t)`` and the MeanFlow target ``sg(v - (t - r) du/dt)`` in one JVP.
 
@@ -151,19 +156,27 @@ def mean_flow_target(
         t: (B,) interval starts (the states' times).
         v: (B, ...) velocities along which ``z`` moves, ``dz/dt`` (the conditional velocity
             ``x_1 - x_0`` in training; the marginal one in the analytic tests).
+        tangent: (B, ...) the ``z`` tangent of the JVP instead of ``v``, e.g. the network's own
+            instantaneous velocity ``u(z, t, t)`` (detached): the improved MeanFlow's choice
+            (Geng et al., arXiv 2512.02012), an estimate of the marginal velocity with less
+            variance than ``x_1 - x_0``. The target keeps ``v`` as its first term.
 
     Returns:
         ``(u, target)``, both (B, ...): ``u_fn(z, r, t)`` with its graph, and the detached
         ``v - (t - r) du/dt``.
     """
-    if z.shape != v.shape:
-        raise ValueError(f"z {tuple(z.shape)} and v {tuple(v.shape)} must match")
+    tangent = v if tangent is None else tangent.detach()
+    if z.shape != v.shape or tangent.shape != z.shape:
+        raise ValueError(
+            f"z {tuple(z.shape)}, v {tuple(v.shape)} and the tangent {tuple(tangent.shape)} "
+            "must match"
+        )
     if r.shape != (z.shape[0],) or t.shape != (z.shape[0],):
         raise ValueError(
             f"r and t must have shape ({z.shape[0]},), got {tuple(r.shape)}, {tuple(t.shape)}"
         )
     with sdpa_kernel([SDPBackend.MATH]):
-        u, dudt = jvp(u_fn, (z, r, t), (v, torch.zeros_like(r), torch.ones_like(t)))
+        u, dudt = jvp(u_fn, (z, r, t), (tangent, torch.zeros_like(r), torch.ones_like(t)))
     gap = (t - r).to(z.dtype).view(-1, *([1] * (z.dim() - 1)))  # (B, 1, ..., 1)
     return u, (v - gap * dudt).detach()
 

@@ -77,3 +77,17 @@ def test_a_partner_that_tells_nothing_gains_nothing() -> None:
     shuffled = [dataclasses.replace(tr, robot=r) for tr, r in zip(trials, robots, strict=True)]
     held = interaction_probe(shuffled)["heldout"]
     assert held["gain"] < 0.02
+
+
+def test_max_windows_keeps_the_evaluations_windows() -> None:
+    """With max_windows the probe scores the windows the evaluation keeps (evenly spaced)."""
+    from prediflow.data.windows import evenly_kept
+
+    splits = ("train",) * 8 + ("val", "test")
+    trials = lagged_trials(splits)
+    full = interaction_probe(trials)
+    few = interaction_probe(trials, max_windows=5)
+    assert few["test"]["n"] == 5 < full["test"]["n"]
+    kept = evenly_kept(np.arange(full["test"]["n"]), 5)
+    assert kept[0] == 0 and kept[-1] == full["test"]["n"] - 1 and len(kept) == 5
+    assert evenly_kept(np.arange(3), None).tolist() == [0, 1, 2]

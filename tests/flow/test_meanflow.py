@@ -92,6 +92,21 @@ def test_interval_times() -> None:
         sample_base_times(8, "beta")
 
 
+def test_the_tangent_defaults_to_v_and_is_detached() -> None:
+    torch.manual_seed(0)
+    net = _ToyNet()
+    z, v = torch.randn(5, 1), torch.randn(5, 1)
+    t, r = torch.rand(5) * 0.5, 0.5 + torch.rand(5) * 0.5
+    u, target = mean_flow_target(net, z, r, t, v)
+    u2, target2 = mean_flow_target(net, z, r, t, v, v.clone().requires_grad_(True))
+    torch.testing.assert_close(target, target2)
+    assert not target2.requires_grad
+    with pytest.raises(ValueError, match="tangent"):
+        mean_flow_target(net, z, r, t, v, torch.randn(5, 2))
+    with pytest.raises(ValueError, match="tangent must be one of"):
+        MeanFlowRefiner(L, D, None, **NET, tangent="marginal")
+
+
 def test_boundary_pairs_span_the_whole_interval_and_leave_the_other_draws() -> None:
     plain = sample_interval_times(16, 0.5, generator=torch.Generator().manual_seed(3))
     t, r = sample_interval_times(
@@ -162,7 +177,7 @@ class _ToyNet(nn.Module):
         return self.out(self.f(torch.stack([z[:, 0], t, r - t], dim=-1)))
 
 
-def _train_toy(meanflow: bool, steps: int = 400) -> Tensor:
+def _train_toy(meanflow: bool, steps: int = 400, model_tangent: bool = False) -> Tensor:
     torch.manual_seed(0)
     g = torch.Generator().manual_seed(0)
     net = _ToyNet()
@@ -176,7 +191,11 @@ def _train_toy(meanflow: bool, steps: int = 400) -> Tensor:
             t = torch.rand(256, generator=g)
             r = t
         path = sample_path(x1, x0, t)
-        u, target = mean_flow_target(net, path.x_t, r, t, path.target_velocity)
+        tangent = None
+        if model_tangent:  # the improved MeanFlow's: the net's own instantaneous velocity
+            with torch.no_grad():
+                tangent = net(path.x_t, t, t)
+        u, target = mean_flow_target(net, path.x_t, r, t, path.target_velocity, tangent)
         loss = adaptive_loss(u - target, p=0.0)
         opt.zero_grad()
         loss.backward()
@@ -193,6 +212,8 @@ def test_tiny_meanflow_net_keeps_the_spread_in_one_step() -> None:
     assert 0.75 < one.std().item() < 1.35  # the target's spread is 1 (points at +-1)
     assert (one.abs() > 0.5).float().mean() > 0.6  # and most samples sit near a mode
     assert flow.std().item() < 0.4  # one Euler step of the flow collapses toward the mean 0
+    model = _train_toy(meanflow=True, model_tangent=True)
+    assert 0.75 < model.std().item() < 1.35 and (model.abs() > 0.5).float().mean() > 0.6
 
 
 # --------------------------------------------------------------------------------- refiner

@@ -18,6 +18,9 @@ from prediflow.flow.path import sample_path
 from prediflow.models.nn import TimestepEmbedding
 from prediflow.models.refiners.flow import FlowRefiner
 
+#: The JVP's state tangent in training (:class:`MeanFlowRefiner`'s ``tangent``).
+TANGENTS = ("conditional", "model")
+
 
 class IntervalTimeEmbedding(nn.Module):
     """Embed a time pair: ``E_t(t) + E_h(r - t)`` from a (B, 2) tensor of ``(t, r)``.
@@ -83,6 +86,10 @@ class MeanFlowRefiner(FlowRefiner):
         adaptive_c: its constant ``c`` (paper 1e-3).
         boundary_frac: share of training pairs with the whole interval ``(t, r) = (0, 1)``,
             the one-step sampler's (:func:`sample_interval_times`; 0 = the paper's sampling).
+        tangent: the JVP's state tangent: ``conditional`` (``x_1 - x_0``, the paper's) or
+            ``model`` (the network's own ``u(Y_t, t, t)``, detached: the improved MeanFlow's,
+            one more forward pass per ``r != t`` row; best with a warm start, where that
+            velocity is already the flow refiner's).
     """
 
     def __init__(
@@ -105,6 +112,7 @@ class MeanFlowRefiner(FlowRefiner):
         adaptive_p: float = 1.0,
         adaptive_c: float = 1e-3,
         boundary_frac: float = 0.0,
+        tangent: str = "conditional",
     ) -> None:
         super().__init__(
             n_dct,
@@ -136,7 +144,10 @@ class MeanFlowRefiner(FlowRefiner):
             raise ValueError(
                 f"boundary_frac must be in [0, 1 - equal_frac], got {boundary_frac!r}"
             )
+        if tangent not in TANGENTS:
+            raise ValueError(f"tangent must be one of {TANGENTS}, got {tangent!r}")
         self.equal_frac, self.boundary_frac = float(equal_frac), float(boundary_frac)
+        self.tangent = tangent
         self.time_dist, self.time_mu, self.time_sigma = (
             time_dist,
             float(time_mu),
@@ -200,12 +211,17 @@ class MeanFlowRefiner(FlowRefiner):
         if d.any():
             y_d, h_d = y_init[d], cond_h[d]
             r_d = None if cond_r is None else cond_r[d]
+            tangent = None
+            if self.tangent == "model":
+                with torch.no_grad():
+                    tangent = self.velocity(z[d], t[d], y_d, h_d, r_d)
             u, target = mean_flow_target(
                 lambda zz, rr, tt: self.average_velocity(zz, rr, tt, y_d, h_d, r_d),
                 z[d],
                 r[d],
                 t[d],
                 v[d],
+                tangent,
             )
             errs.append(u - target)
         return adaptive_loss(torch.cat(errs), self.adaptive_p, self.adaptive_c)
