@@ -3,6 +3,8 @@
 - ``events``: median ADE / FDE per event type (``<split>/group/<event>/<metric>`` keys).
 - ``extras``: APD, human-robot penetration rate and the refiner's residual spread.
 - ``horizon``: B/M/W error at each horizon (``<split>/<metric>_<h>s_<best|median|worst>`` keys).
+- ``training``: wall time and convergence (steps run, best step, last-quarter change) of each
+  run and of the predictor stages it trained (``wall_s``, ``convergence*`` keys).
 - ``calibration``: energy score, coverage of the truth by the samples' central 50 % ball (overall
   and per horizon) and the rank histogram's distance from flat, for every run and for its
   predictor alone (``<split>/energy_score``, ``coverage*``, ``rank_hist_<j>`` keys;
@@ -238,5 +240,62 @@ def table_calibration(groups: Sequence[RunGroup], split: str = "test") -> Item:
         "samples, by distance to the centre of samples and truth at each horizon (0.5 = "
         "calibrated, lower = too narrow or biased, higher = too wide). TV: total-variation "
         "distance of the truth's rank histogram from flat (0 = calibrated)."
+    )
+    return table
+
+
+def _scaled(stat: Stat | None, factor: float) -> Stat | None:
+    return None if stat is None else Stat(stat.mean * factor, stat.std * factor, stat.n)
+
+
+def table_training(groups: Sequence[RunGroup], split: str = "test") -> Item:
+    """Wall time and convergence of every run: the cost of a row and whether it sat at its plateau.
+
+    Per run (mean over seeds): the job's wall time (``wall_s``: setup, every stage it trained,
+    evaluation), the refiner's optimiser steps run and its best val step with the relative
+    change of its best val metric over the last quarter of training (``convergence``; the
+    plateau rule stops below ``tol``, 1 %), and the same steps for the predictor's stages this
+    cache trained (``convergence_stages``: the teacher, then the predictor or student).
+
+    Args:
+        groups: run groups.
+        split: unused (the same for every split); kept for the table builders' signature.
+
+    Returns:
+        The table, or :class:`Omitted` if no run reports ``wall_s``.
+    """
+    title = "Training: wall time and convergence"
+    runs = [g for g in groups if g.get("wall_s") is not None]
+    if not runs:
+        return Omitted("training", title, "no run reports wall_s")
+    steps = ("last", "best")
+    cols = [
+        Column("Wall time (min)", fmt=".1f", bold_min=False),
+        Column("Refiner steps run / best", parts=steps, fmt=".0f", bold_min=False),
+        Column("Refiner last-quarter change (%)", fmt=".2f", bold_min=False),
+        Column("Teacher steps run / best", parts=steps, fmt=".0f", bold_min=False),
+        Column("Predictor steps run / best", parts=steps, fmt=".0f", bold_min=False),
+    ]
+
+    def stage(g: RunGroup, prefix: str) -> Cell:
+        return Cell((g.get(f"{prefix}/last_step"), g.get(f"{prefix}/best_step")))
+
+    table = Table("training", title, cols)
+    for g in sorted(runs, key=lambda g: (refiner_of(g) != "none", refiner_rank(g), g.name)):
+        cells = [
+            Cell((_scaled(g.get("wall_s"), 1 / 60),)),
+            stage(g, "convergence"),
+            Cell((_scaled(g.get("convergence/rel_change"), 100.0),)),
+            stage(g, "convergence_stages/teacher"),
+            stage(g, "convergence_stages/predictor"),
+        ]
+        table.rows.append(group_row(g, cells))
+    table.note = (
+        "Wall time: the whole job (setup, the stages it trained, evaluation), on the machine and "
+        "threads of each run's metrics.json timing; a job that read a cached predictor did not "
+        "pay for it, and a rerun that found its model finished reports only its evaluation. "
+        "Steps: optimiser steps run and the step of the best val value. "
+        "Last-quarter change: relative change of the best val value over the last quarter of "
+        "the run's steps (negative = still improving); the plateau rule stops below 1 %."
     )
     return table

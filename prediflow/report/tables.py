@@ -37,6 +37,7 @@ from prediflow.report.breakdowns import (
     table_events,
     table_extras,
     table_horizon,
+    table_training,
 )
 from prediflow.report.cells import (
     METRICS,
@@ -381,4 +382,5 @@ def build_tables(
         table_extras(groups, split),
         table_horizon(groups, split),
         table_calibration(groups, split),
+        table_training(groups, split),
     ]

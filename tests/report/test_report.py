@@ -450,3 +450,25 @@ def test_old_runs_without_knn_have_no_knn_rows(sweep: Path) -> None:
     comp = {i.key: i for i in build_tables(group_runs(load_runs(sweep)))}["comparison"]
     assert not any("kNN" in r.label for r in comp.rows)
     assert "kNN" not in comp.note
+
+
+def test_training_table_shows_cost_and_convergence(tmp_path: Path) -> None:
+    import json
+
+    from prediflow.report.breakdowns import table_training
+
+    for seed, wall, last in ((0, 600.0, 1600), (1, 1200.0, 2000)):
+        run = write_run(tmp_path, f"s{seed}", {**CFG, "seed": seed}, bmw(((0.1, 0.2, 0.3),) * 4))
+        metrics = json.loads((run / "metrics.json").read_text())
+        metrics |= {
+            "wall_s": wall,
+            "convergence": {"last_step": last, "best_step": last - 100, "rel_change": 0.004},
+            "convergence_stages": {"teacher": {"last_step": 960, "best_step": 576}},
+        }
+        (run / "metrics.json").write_text(json.dumps(metrics))
+    table = table_training(group_runs(load_runs(tmp_path)))
+    md = to_markdown([table])
+    # By hand: wall (10 + 20) / 2 = 15 min, std sqrt(50) = 7.07; steps mean 1800 / 1700.
+    row = "| 15.0 ± 7.1 | 1800 ± 283 / 1700 ± 283 | 0.40 ± 0.00 | 960 ± 0 / 576 ± 0 | – / – |"
+    assert row in md
+    assert table_training([]).reason == "no run reports wall_s"
