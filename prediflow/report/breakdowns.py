@@ -3,7 +3,7 @@
 - ``events``: median ADE / FDE per event type (``<split>/group/<event>/<metric>`` keys).
 - ``extras``: APD, human-robot penetration rate and the refiner's residual spread.
 - ``horizon``: B/M/W error at each horizon (``<split>/<metric>_<h>s_<best|median|worst>`` keys).
-- ``training``: wall time and convergence (steps run, best step, last-quarter change) of each
+- ``training``: wall time and convergence (steps run, best step, last-quarter gain) of each
   run and of the predictor stages it trained (``wall_s``, ``convergence*`` keys).
 - ``calibration``: energy score, coverage of the truth by the samples' central 50 % ball (overall
   and per horizon) and the rank histogram's distance from flat, for every run and for its
@@ -253,8 +253,8 @@ def table_training(groups: Sequence[RunGroup], split: str = "test") -> Item:
 
     Per run (mean over seeds): the job's wall time (``wall_s``: setup, every stage it trained,
     evaluation), the refiner's optimiser steps run and its best val step with the relative
-    change of its best val metric over the last quarter of training (``convergence``; the
-    plateau rule stops below ``tol``, 1 %), and the same steps for the predictor's stages this
+    gain of its best val metric over the last quarter of training (``convergence``; below
+    ``tol``, 1 %, is a plateau), and the same steps for the predictor's stages this
     cache trained (``convergence_stages``: the teacher, then the predictor or student).
 
     Args:
@@ -272,7 +272,7 @@ def table_training(groups: Sequence[RunGroup], split: str = "test") -> Item:
     cols = [
         Column("Wall time (min)", fmt=".1f", bold_min=False),
         Column("Refiner steps run / best", parts=steps, fmt=".0f", bold_min=False),
-        Column("Refiner last-quarter change (%)", fmt=".2f", bold_min=False),
+        Column("Refiner last-quarter gain (%)", fmt=".2f", bold_min=False),
         Column("Teacher steps run / best", parts=steps, fmt=".0f", bold_min=False),
         Column("Predictor steps run / best", parts=steps, fmt=".0f", bold_min=False),
     ]
@@ -295,7 +295,8 @@ def table_training(groups: Sequence[RunGroup], split: str = "test") -> Item:
         "threads of each run's metrics.json timing; a job that read a cached predictor did not "
         "pay for it, and a rerun that found its model finished reports only its evaluation. "
         "Steps: optimiser steps run and the step of the best val value. "
-        "Last-quarter change: relative change of the best val value over the last quarter of "
-        "the run's steps (negative = still improving); the plateau rule stops below 1 %."
+        "Last-quarter gain: how much the last quarter of the run's steps lowered the best val "
+        "value, relative (negative: it never got below the earlier best); below 1 % is a "
+        "plateau by the project's rule."
     )
     return table
