@@ -262,7 +262,15 @@ def test_missing_tables_are_omitted(tmp_path: Path) -> None:
     write_run(tmp_path, "p", {**CFG, "refiner": "none"}, bmw(((0.2, 0.3, 0.4),) * 4))
     items = build_tables(group_runs(load_runs(tmp_path)))
     omitted = {i.key for i in items if isinstance(i, Omitted)}
-    assert omitted == {"improvement", "aggregation", "events", "extras", "horizon", "calibration"}
+    assert omitted == {
+        "improvement",
+        "aggregation",
+        "events",
+        "extras",
+        "horizon",
+        "calibration",
+        "training",
+    }
     md = to_markdown(items)
     assert (
         "Table I: percentage of improvement with the refiner: omitted (no run with refiner=flow"
