@@ -25,12 +25,13 @@ from collections.abc import Iterator, Sequence
 import numpy as np
 import torch
 
+from prediflow.data.events import PRIORITY, window_group
 from prediflow.data.trial import Trial
 from prediflow.data.windows import evenly_kept, fixed_windows
 from prediflow.ops.dct import to_dct
 from prediflow.ops.padding import pad_last_frame
 
-RANK = ("handover_r2h", "handover_h2r", "assist", "avoid", "wait", "manipulate", "idle")
+RANK = PRIORITY
 
 
 def _chunks(
@@ -68,10 +69,9 @@ def window_label(trial: Trial, start: int, stop: int) -> str:
     """
     if trial.events is None:
         return "idle"
-    counts = np.bincount(trial.events[start:stop], minlength=len(trial.event_names))
-    present = {trial.event_names[e] for e in np.flatnonzero(counts)}
-    ranked = next((n for n in RANK if n in present), None)
-    return ranked if ranked is not None else trial.event_names[int(counts.argmax())]
+    # The evaluation's rule with every present label counting (min_frames=1): the most
+    # interactive of RANK present, else the label of most frames.
+    return window_group(trial.events[start:stop], trial.event_names, min_frames=1)
 
 
 class _Ridge:
@@ -159,12 +159,16 @@ def interaction_probe(
             fit_r = _Ridge(f_h.shape[1] + f_r.shape[1], y.shape[1])
         fit_h.add(f_h, y)
         fit_r.add(np.concatenate([f_h, f_r], 1), y)
+    held_chunks = {
+        split: list(_chunks(held, t_obs, t_pred, stride, n_dct, max_windows=max_windows))
+        for split in ("val", "test", "ood")
+        if (held := [t for t in trials if t.split == split])
+    }
     chosen = {"human": ridges[0], "robot": ridges[0]}
     if len(ridges) > 1:
-        val = [t for t in trials if t.split == "val"]
-        if not val:
+        if "val" not in held_chunks:
             raise ValueError("interaction_probe: choosing among ridge penalties needs val trials")
-        chunks = list(_chunks(val, t_obs, t_pred, stride, n_dct, max_windows=max_windows))
+        chunks = held_chunks["val"]
         for name, fit, features in (
             ("human", fit_h, lambda f_h, f_r: f_h),
             ("robot", fit_r, lambda f_h, f_r: np.concatenate([f_h, f_r], 1)),
@@ -185,14 +189,9 @@ def interaction_probe(
         return {"ade_human": h, "ade_robot": r, "gain": 1.0 - r / h, "n": len(e_h)}
 
     out, pooled = {}, {"h": [], "r": [], "lab": []}
-    for split in ("val", "test", "ood"):
-        held = [t for t in trials if t.split == split]
-        if not held:
-            continue
+    for split, chunks in held_chunks.items():
         e_h, e_r, lab = [], [], []
-        for f_h, f_r, y, labels in _chunks(
-            held, t_obs, t_pred, stride, n_dct, max_windows=max_windows
-        ):
+        for f_h, f_r, y, labels in chunks:
             e_h.append(_ade(fit_h.predict(f_h), y, t_pred))
             e_r.append(_ade(fit_r.predict(np.concatenate([f_h, f_r], 1)), y, t_pred))
             lab += labels

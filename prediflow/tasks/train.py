@@ -212,8 +212,6 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     check_data(cfg, dm)
     model = build_pipeline(cfg, dm, build_predictor(cfg, dm))
     refiner = model.refiner
-    if refiner is not None and cfg.get("init_refiner"):
-        init_refiner_from(refiner, cfg.init_refiner, dm.signature())
     objects: dict[str, Any] = {"datamodule": dm, "model": model}
     loggers: list[Any] = []
     eval_model = model
@@ -225,6 +223,8 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         log.info("%s holds this run's trained model: evaluating it", ckpt_dir / "prediflow.pt")
         refiner.load_state_dict(finished["refiner"])
     elif refiner is not None:
+        if cfg.get("init_refiner"):  # before the module copies the refiner into its EMA
+            init_refiner_from(refiner, cfg.init_refiner, dm.signature())
         loggers = build_loggers(cfg)
         module = build_module(cfg, model, dm)
         trainer = build_trainer(cfg, loggers, ckpt_dir, fingerprint)
