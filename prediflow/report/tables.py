@@ -215,7 +215,9 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
         knn_rows = _knn_rows([*refs, *preds], metrics)
         base_rows.extend(knn_rows)
         done: set[object] = set()
-        for g in [*refs, *preds]:
+        # A predictor's sample mean depends on its seed: take it from the group with the most
+        # seeds (stable sort: the first such group), so its row averages what the model rows do.
+        for g in sorted([*refs, *preds], key=lambda g: -len(g.runs)):
             pred = config_value(g, "predictor")
             if pred in done:
                 continue

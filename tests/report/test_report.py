@@ -224,6 +224,22 @@ def test_shrink_row_is_dropped_when_it_repeats_another_row(tmp_path: Path, facto
     assert not any("shrunk" in label for label in labels)
 
 
+def test_sample_mean_row_comes_from_the_group_with_the_most_seeds(tmp_path: Path) -> None:
+    """One seed's flow run comes first, but det has both seeds: the row is their mean."""
+    means = {0: 0.3, 1: 0.5}
+
+    def baselines(seed: int) -> dict:
+        return {"sample_mean": bmw(((means[seed],) * 3,) * 4)}
+
+    write_run(tmp_path, "flow1", {**CFG, "seed": 1}, bmw(PREDIFLOW), baselines=baselines(1))
+    for seed in (0, 1):
+        det = {**CFG, "refiner": "det", "seed": seed}
+        write_run(tmp_path, f"det{seed}", det, bmw(PREDIFLOW), baselines=baselines(seed))
+    comp = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)))}["comparison"]
+    (row,) = [r for r in comp.rows if r.label == "SwiftDiff sample mean"]
+    assert row.cells[1].values[1].mean == pytest.approx(0.4)
+
+
 def test_v_prediction_rows_are_named_and_old_runs_count_as_eps(tmp_path: Path) -> None:
     pred = {**CFG, "refiner": "none", "predictor": "transfusion", "train_mode": "data"}
     old = {k: v for k, v in pred.items() if k != "train_mode"}  # written before either key
