@@ -225,13 +225,14 @@ def test_shrink_row_is_dropped_when_it_repeats_another_row(tmp_path: Path, facto
 
 
 def test_sample_mean_row_comes_from_the_group_with_the_most_seeds(tmp_path: Path) -> None:
-    """One seed's flow run comes first, but det has both seeds: the row is their mean."""
+    """A one-seed run sorts first (flow without the robot), det has both seeds: their mean."""
     means = {0: 0.3, 1: 0.5}
 
     def baselines(seed: int) -> dict:
         return {"sample_mean": bmw(((means[seed],) * 3,) * 4)}
 
-    write_run(tmp_path, "flow1", {**CFG, "seed": 1}, bmw(PREDIFLOW), baselines=baselines(1))
+    flow = {**CFG, "robot_cond": False, "seed": 1}
+    write_run(tmp_path, "flow1", flow, bmw(PREDIFLOW), baselines=baselines(1))
     for seed in (0, 1):
         det = {**CFG, "refiner": "det", "seed": seed}
         write_run(tmp_path, f"det{seed}", det, bmw(PREDIFLOW), baselines=baselines(seed))
