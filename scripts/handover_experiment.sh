@@ -15,6 +15,8 @@
 #   scripts/handover_experiment.sh
 #   OUT=multirun/handover_gpu OVERRIDES="trainer=gpu" scripts/handover_experiment.sh
 #   SEEDS=1 scripts/handover_experiment.sh   # only the seed-1 steps (e.g. on a second machine)
+#   OVERRIDES="threads=1 hydra/launcher=joblib hydra.launcher.n_jobs=2" scripts/handover_experiment.sh
+#                                             # two jobs of each sweep at a time (docs/sweeps.md)
 # OVERRIDES: extra Hydra overrides for every train.py job (space-separated, no spaces inside).
 set -euo pipefail
 cd "$(dirname "$0")/.."
