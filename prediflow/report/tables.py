@@ -187,7 +187,9 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
     base_rows: list[Row] = []
     knn_rows: list[Row] = []
     if split == "test":
-        for g in refs:
+        # A predictor's baseline blocks depend on its seed: each is taken from the group with the
+        # most seeds (stable sort: the first such group), so its row averages what model rows do.
+        for g in most_seeds_first(refs):
             pred = config_value(g, "predictor")
             if pred in seen or not g.has_prefix("baselines/predictor/"):
                 continue
@@ -215,9 +217,7 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
         knn_rows = _knn_rows([*refs, *preds], metrics)
         base_rows.extend(knn_rows)
         done: set[object] = set()
-        # A predictor's sample mean depends on its seed: take it from the group with the most
-        # seeds (stable sort: the first such group), so its row averages what the model rows do.
-        for g in sorted([*refs, *preds], key=lambda g: -len(g.runs)):
+        for g in most_seeds_first([*refs, *preds]):
             pred = config_value(g, "predictor")
             if pred in done:
                 continue
@@ -260,6 +260,11 @@ def table_comparison(groups: Sequence[RunGroup], split: str = "test") -> Item:
     notes.append(units_note(metrics))
     table.note = " ".join(notes)
     return table
+
+
+def most_seeds_first(groups: Sequence[RunGroup]) -> list[RunGroup]:
+    """``groups`` ordered by their number of runs (seeds), most first; ties keep their order."""
+    return sorted(groups, key=lambda g: -len(g.runs))
 
 
 def _knn_rows(groups: Sequence[RunGroup], metrics: Sequence[str] = METRICS) -> list[Row]:

@@ -241,6 +241,25 @@ def test_sample_mean_row_comes_from_the_group_with_the_most_seeds(tmp_path: Path
     assert row.cells[1].values[1].mean == pytest.approx(0.4)
 
 
+def test_predictor_row_without_its_own_run_comes_from_the_group_with_the_most_seeds(
+    tmp_path: Path,
+) -> None:
+    """The predictor's row from refiner runs' baselines: the two-seed det group, not flow's one."""
+    medians = {0: 0.3, 1: 0.5}
+
+    def baselines(seed: int) -> dict:
+        return {"predictor": bmw(((medians[seed],) * 3,) * 4)}
+
+    flow = {**CFG, "robot_cond": False, "seed": 1}
+    write_run(tmp_path, "flow1", flow, bmw(PREDIFLOW), baselines=baselines(1))
+    for seed in (0, 1):
+        det = {**CFG, "refiner": "det", "seed": seed}
+        write_run(tmp_path, f"det{seed}", det, bmw(PREDIFLOW), baselines=baselines(seed))
+    comp = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)))}["comparison"]
+    (row,) = [r for r in comp.rows if r.label == "SwiftDiff"]
+    assert row.cells[1].values[1].mean == pytest.approx(0.4)
+
+
 def test_v_prediction_rows_are_named_and_old_runs_count_as_eps(tmp_path: Path) -> None:
     pred = {**CFG, "refiner": "none", "predictor": "transfusion", "train_mode": "data"}
     old = {k: v for k, v in pred.items() if k != "train_mode"}  # written before either key
