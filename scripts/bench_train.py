@@ -194,6 +194,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--models", default="refiner,transfusion,swiftdiff,distill")
     ap.add_argument("--threads", default="1,2")
+    ap.add_argument(
+        "--variants", default=None, help="only these, e.g. foreach,no_coarse (default: all)"
+    )
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     args = ap.parse_args()
     load = os.getloadavg()
@@ -204,7 +207,9 @@ def main() -> None:
     for model in args.models.split(","):
         for threads in (int(t) for t in args.threads.split(",")):
             torch.set_num_threads(threads)
-            steps = {v: make_step(model, v) for v in VARIANTS[model]}
+            wanted = args.variants.split(",") if args.variants else VARIANTS[model]
+            names = ["base"] + [v for v in VARIANTS[model] if v in wanted and v != "base"]
+            steps = {v: make_step(model, v) for v in names}
             rates = measure(steps, args.steps, args.rounds)
             base = rates["base"]
             row = "  ".join(f"{v} {r:6.2f}/s ({r / base:4.2f}x)" for v, r in rates.items())
