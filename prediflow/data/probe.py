@@ -75,11 +75,18 @@ def window_label(trial: Trial, start: int, stop: int) -> str:
 
 
 class _Ridge:
-    """Ridge regression from accumulated sufficient statistics (standardised features)."""
+    """Ridge regression from accumulated sufficient statistics (standardised features).
+
+    The standardised Gram matrix is eigendecomposed once (``G = V diag(lam) V^T``), so each
+    penalty ``r`` costs one scaling: ``w_std = V diag(1 / (lam + r n)) V^T b``, the solution of
+    ``(G + r n I) w_std = b``. Held-out features projected once onto ``V`` (:meth:`basis`) are
+    then scored at every penalty without solving again (:meth:`predict_basis`).
+    """
 
     def __init__(self, d: int, k: int):
         self.n, self.sx, self.sxx = 0, np.zeros(d), np.zeros((d, d))
         self.sy, self.sxy = np.zeros(k), np.zeros((d, k))
+        self._eig: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def add(self, x: np.ndarray, y: np.ndarray) -> None:
         self.n += len(x)
@@ -87,16 +94,47 @@ class _Ridge:
         self.sxx += x.T @ x
         self.sy += y.sum(0)
         self.sxy += x.T @ y
+        self._eig = None
+
+    def _factor(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(lam, V, V^T b)`` of the standardised problem, computed once per statistics."""
+        if self._eig is None:
+            n = self.n
+            self.mu, self.ym = self.sx / n, self.sy / n
+            cov = self.sxx - n * np.outer(self.mu, self.mu)  # centred Gram
+            cxy = self.sxy - n * np.outer(self.mu, self.ym)
+            self.sd = np.sqrt(np.maximum(np.diag(cov) / n, 0.0)) + 1e-8
+            lam, vec = np.linalg.eigh(cov / np.outer(self.sd, self.sd))
+            self._eig = (lam, vec, vec.T @ (cxy / self.sd[:, None]))
+        return self._eig
+
+    def _scale(self, ridge: float) -> np.ndarray:
+        lam = self._factor()[0]
+        return 1.0 / (np.maximum(lam, 0.0) + ridge * self.n)  # (d,); G is PSD: lam >= 0
 
     def solve(self, ridge: float) -> None:
-        n = self.n
-        self.mu, self.ym = self.sx / n, self.sy / n
-        cov = self.sxx - n * np.outer(self.mu, self.mu)  # centred Gram
-        cxy = self.sxy - n * np.outer(self.mu, self.ym)
-        self.sd = np.sqrt(np.maximum(np.diag(cov) / n, 0.0)) + 1e-8
-        gram = cov / np.outer(self.sd, self.sd)
-        w_std = np.linalg.solve(gram + ridge * n * np.eye(len(gram)), cxy / self.sd[:, None])
+        _, vec, vb = self._factor()
+        w_std = (vec * self._scale(ridge)) @ vb  # (d, k)
         self.w = w_std / self.sd[:, None]  # back to raw feature units
+
+    def basis(self, x: np.ndarray) -> np.ndarray:
+        """(W, d) raw features -> (W, d) standardised features in the Gram's eigenbasis."""
+        vec = self._factor()[1]  # sets mu and sd
+        return ((x - self.mu) / self.sd) @ vec
+
+    def predict_basis(self, z: np.ndarray, ridge: float) -> np.ndarray:
+        """Predict from :meth:`basis` features at penalty ``ridge`` (no solve)."""
+        return (z * self._scale(ridge)) @ self._factor()[2] + self.ym
+
+    def leading(self, d: int) -> _Ridge:
+        """The statistics of the first ``d`` features only: a regression on a feature prefix.
+
+        Its sums are sub-blocks of these, so one pass over the windows serves both regressions.
+        """
+        sub = _Ridge(0, 0)
+        sub.n, sub.sx, sub.sxx = self.n, self.sx[:d].copy(), self.sxx[:d, :d].copy()
+        sub.sy, sub.sxy = self.sy.copy(), self.sxy[:d].copy()
+        return sub
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         return (x - self.mu) @ self.w + self.ym
@@ -152,13 +190,14 @@ def interaction_probe(
         raise ValueError("interaction_probe needs training trials")
     if any(t.robot is None for t in trials):
         raise ValueError("interaction_probe needs a robot stream in every trial")
-    fit_h = fit_r = None
+    # One pass accumulates the robot-informed regression's sums; the human-only features are
+    # their prefix, so its sums are the leading blocks (the Gram products dominate the cost).
+    fit_r, d_h = None, 0
     for f_h, f_r, y, _ in _chunks(train, t_obs, t_pred, max(stride // 3, 1), n_dct):
-        if fit_h is None:
-            fit_h = _Ridge(f_h.shape[1], y.shape[1])
-            fit_r = _Ridge(f_h.shape[1] + f_r.shape[1], y.shape[1])
-        fit_h.add(f_h, y)
+        if fit_r is None:
+            fit_r, d_h = _Ridge(f_h.shape[1] + f_r.shape[1], y.shape[1]), f_h.shape[1]
         fit_r.add(np.concatenate([f_h, f_r], 1), y)
+    fit_h = fit_r.leading(d_h)
     held_chunks = {
         split: list(_chunks(held, t_obs, t_pred, stride, n_dct, max_windows=max_windows))
         for split in ("val", "test", "ood")
@@ -173,13 +212,16 @@ def interaction_probe(
             ("human", fit_h, lambda f_h, f_r: f_h),
             ("robot", fit_r, lambda f_h, f_r: np.concatenate([f_h, f_r], 1)),
         ):
-            scores = []
-            for r in ridges:
-                fit.solve(r)
-                err = [
-                    _ade(fit.predict(features(f_h, f_r)), y, t_pred) for f_h, f_r, y, _ in chunks
-                ]
-                scores.append(float(np.concatenate(err).mean()))
+            # each val chunk projected once; every penalty is then one scaling of it
+            bases = [(fit.basis(features(f_h, f_r)), y) for f_h, f_r, y, _ in chunks]
+            scores = [
+                float(
+                    np.concatenate(
+                        [_ade(fit.predict_basis(z, r), y, t_pred) for z, y in bases]
+                    ).mean()
+                )
+                for r in ridges
+            ]
             chosen[name] = ridges[int(np.argmin(scores))]
     fit_h.solve(chosen["human"])
     fit_r.solve(chosen["robot"])

@@ -91,3 +91,41 @@ def test_max_windows_keeps_the_evaluations_windows() -> None:
     kept = evenly_kept(np.arange(full["test"]["n"]), 5)
     assert kept[0] == 0 and kept[-1] == full["test"]["n"] - 1 and len(kept) == 5
     assert evenly_kept(np.arange(3), None).tolist() == [0, 1, 2]
+
+
+def test_the_human_only_regression_from_the_leading_block_equals_one_fit_on_its_own() -> None:
+    """The probe fits the human-only ridge from the robot-informed sums' leading block."""
+    from prediflow.data.probe import _Ridge
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(300, 7)) * rng.uniform(0.1, 3.0, 7) + rng.normal(size=7)
+    y = x[:, :4] @ rng.normal(size=(4, 5)) + 0.1 * rng.normal(size=(300, 5))
+    full, alone = _Ridge(7, 5), _Ridge(4, 5)
+    for part in np.array_split(np.arange(300), 3):  # chunked, as the probe accumulates
+        full.add(x[part], y[part])
+        alone.add(x[part, :4], y[part])
+    sub = full.leading(4)
+    sub.solve(0.1)
+    alone.solve(0.1)
+    assert np.allclose(sub.w, alone.w, atol=1e-12) and np.allclose(sub.ym, alone.ym)
+    assert np.allclose(sub.predict(x[:, :4]), alone.predict(x[:, :4]), atol=1e-12)
+    full.solve(0.1)  # the full statistics are left intact by taking the block
+    assert full.w.shape == (7, 5)
+
+
+def test_one_eigendecomposition_serves_every_penalty_as_the_normal_equations_do() -> None:
+    """Each penalty's weights solve (G + r n I) w = b, and scoring in the eigenbasis agrees."""
+    from prediflow.data.probe import _Ridge
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(200, 6)) * rng.uniform(0.1, 3.0, 6)
+    y = x @ rng.normal(size=(6, 4)) + rng.normal(size=(200, 4))
+    fit = _Ridge(6, 4)
+    fit.add(x, y)
+    held = rng.normal(size=(30, 6))
+    for r in (1e-3, 1e-1, 10.0):
+        fit.solve(r)
+        xs = (x - x.mean(0)) / x.std(0)  # the standardised features, by hand
+        w_std = np.linalg.solve(xs.T @ xs + r * 200 * np.eye(6), xs.T @ (y - y.mean(0)))
+        assert np.allclose(fit.w, w_std / x.std(0)[:, None], atol=1e-9)
+        assert np.allclose(fit.predict_basis(fit.basis(held), r), fit.predict(held), atol=1e-9)
