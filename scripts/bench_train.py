@@ -18,6 +18,7 @@ Threads: every variant at 1 and 2 torch threads. Prints the machine, the load an
 steps/s and ratios to ``base`` at the same thread count.
 
     python scripts/bench_train.py [--steps 20] [--models refiner,transfusion,swiftdiff,distill]
+        [--variants foreach,no_coarse]   # base is always timed, as the ratios' reference
 """
 
 from __future__ import annotations
@@ -199,6 +200,9 @@ def main() -> None:
     )
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     args = ap.parse_args()
+    known = {v for names in VARIANTS.values() for v in names}
+    if args.variants and (unknown := set(args.variants.split(",")) - known):
+        ap.error(f"unknown --variants {sorted(unknown)}; known: {sorted(known)}")
     load = os.getloadavg()
     print(f"machine: {device_name(torch.device('cpu'))}; torch {torch.__version__}")
     print(f"load average: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} ({os.cpu_count()} cores)")

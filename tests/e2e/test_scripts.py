@@ -45,6 +45,16 @@ def test_bench_train_measures_every_refiner_variant(tmp_path) -> None:
     assert all(math.isfinite(r) and r > 0 for r in rates.values())
 
 
+def test_bench_train_times_only_the_variants_asked_for_and_names_an_unknown_one(tmp_path) -> None:
+    out = tmp_path / "bench.json"
+    args = ("--models", "refiner", "--steps", "1", "--rounds", "1", "--threads", "1")
+    proc = _script("bench_train.py", *args, "--variants", "no_coarse", "--json", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert set(json.loads(out.read_text())["refiner@1"]) == {"base", "no_coarse"}
+    bad = _script("bench_train.py", *args, "--variants", "no_corase")
+    assert bad.returncode != 0 and "unknown --variants ['no_corase']" in bad.stderr
+
+
 @pytest.fixture(scope="module")
 def predictor_files(tmp_path_factory: pytest.TempPathFactory, cache_dir: Path) -> dict[str, Path]:
     """A tiny TransFusion and a tiny DLow model file (pretrain.py, one step each)."""
