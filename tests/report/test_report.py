@@ -224,31 +224,23 @@ def test_shrink_row_is_dropped_when_it_repeats_another_row(tmp_path: Path, facto
     assert not any("shrunk" in label for label in labels)
 
 
-def test_sample_mean_row_comes_from_the_group_with_the_most_seeds(tmp_path: Path) -> None:
-    """A one-seed run sorts first (flow without the robot), det has both seeds: their mean."""
-    means = {0: 0.3, 1: 0.5}
-
-    def baselines(seed: int) -> dict:
-        return {"sample_mean": bmw(((means[seed],) * 3,) * 4)}
-
-    flow = {**CFG, "robot_cond": False, "seed": 1}
-    write_run(tmp_path, "flow1", flow, bmw(PREDIFLOW), baselines=baselines(1))
-    for seed in (0, 1):
-        det = {**CFG, "refiner": "det", "seed": seed}
-        write_run(tmp_path, f"det{seed}", det, bmw(PREDIFLOW), baselines=baselines(seed))
-    comp = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)))}["comparison"]
-    (row,) = [r for r in comp.rows if r.label == "SwiftDiff sample mean"]
-    assert row.cells[1].values[1].mean == pytest.approx(0.4)
-
-
-def test_predictor_row_without_its_own_run_comes_from_the_group_with_the_most_seeds(
-    tmp_path: Path,
+@pytest.mark.parametrize(
+    ("baseline", "label"),
+    [("sample_mean", "SwiftDiff sample mean"), ("predictor", "SwiftDiff")],
+    ids=["sample_mean_row", "predictor_row_without_its_own_run"],
+)
+def test_baseline_rows_come_from_the_group_with_the_most_seeds(
+    tmp_path: Path, baseline: str, label: str
 ) -> None:
-    """The predictor's row from refiner runs' baselines: the two-seed det group, not flow's one."""
-    medians = {0: 0.3, 1: 0.5}
+    """A one-seed run sorts first (flow without the robot), det has both seeds: their mean.
+
+    Both rows taken from refiner runs' baselines: the sample mean, and the predictor's own row
+    when it has no run of its own.
+    """
+    values = {0: 0.3, 1: 0.5}
 
     def baselines(seed: int) -> dict:
-        return {"predictor": bmw(((medians[seed],) * 3,) * 4)}
+        return {baseline: bmw(((values[seed],) * 3,) * 4)}
 
     flow = {**CFG, "robot_cond": False, "seed": 1}
     write_run(tmp_path, "flow1", flow, bmw(PREDIFLOW), baselines=baselines(1))
@@ -256,7 +248,7 @@ def test_predictor_row_without_its_own_run_comes_from_the_group_with_the_most_se
         det = {**CFG, "refiner": "det", "seed": seed}
         write_run(tmp_path, f"det{seed}", det, bmw(PREDIFLOW), baselines=baselines(seed))
     comp = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)))}["comparison"]
-    (row,) = [r for r in comp.rows if r.label == "SwiftDiff"]
+    (row,) = [r for r in comp.rows if r.label == label]
     assert row.cells[1].values[1].mean == pytest.approx(0.4)
 
 
