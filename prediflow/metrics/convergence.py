@@ -139,3 +139,63 @@ def plateau_verdict(
     else:
         rel = 0.0 if best_within >= 0.0 else math.inf
     return _verdict(metric, window_frac, tol, plateau=rel < tol, rel_change=rel, **fields)
+
+
+def replay_plateau_stop(
+    steps: Sequence[int],
+    values: Sequence[float],
+    every: int = 1,
+    window_frac: float = 0.25,
+    tol: float = 0.01,
+    min_steps: int = 0,
+) -> dict[str, Any]:
+    """What :class:`~prediflow.lit.plateau.PlateauStop` decides on a logged val curve.
+
+    Keeps every ``every``-th evaluation (the 2nd, 4th, ... for ``every=2``: what validating
+    every ``every`` epochs sees when each logged point is one epoch) and stops at the first one
+    whose :func:`plateau_verdict` says plateau at or after ``min_steps``. The training itself does
+    not depend on when it is validated (validation draws from its own generator), so this is
+    the decision the same run would have made, without rerunning it.
+
+    Args:
+        steps / values: the curve, one point per evaluation, in order.
+        every: keep every ``every``-th point (>= 1).
+        window_frac / tol / min_steps: PlateauStop's settings (``min_steps``: its
+            ``min_frac`` times the planned optimiser steps).
+
+    Returns:
+        ``{"stopped_step", "best_step", "best", "n_points"}``: ``stopped_step`` None when the
+        curve never reaches a plateau (training runs out); best among the kept points up to the
+        stop (the weights PlateauStop restores).
+
+    Raises:
+        ValueError: for ``every < 1`` or curves of different lengths.
+    """
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
+    if len(steps) != len(values):
+        raise ValueError(f"{len(steps)} steps but {len(values)} values")
+    kept_s: list[int] = []
+    kept_v: list[float] = []
+    best, best_step = math.inf, None
+    for i, (s, v) in enumerate(zip(steps, values, strict=True)):
+        if (i + 1) % every:
+            continue
+        kept_s.append(int(s))
+        kept_v.append(float(v))
+        if math.isfinite(float(v)) and float(v) < best:
+            best, best_step = float(v), int(s)
+        verdict = plateau_verdict(kept_s, kept_v, window_frac, tol)
+        if verdict["plateau"] and int(s) >= min_steps:
+            return {
+                "stopped_step": int(s),
+                "best_step": best_step,
+                "best": best,
+                "n_points": len(kept_s),
+            }
+    return {
+        "stopped_step": None,
+        "best_step": best_step,
+        "best": best if best_step is not None else None,
+        "n_points": len(kept_s),
+    }

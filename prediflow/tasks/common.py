@@ -115,6 +115,32 @@ def build_callbacks(cfg: DictConfig) -> list[Any]:
     return [instantiate(v) for v in ccfg.values() if v is not None and "_target_" in v]
 
 
+def val_interval(trainer_cfg: Any, max_epochs: int) -> dict[str, Any]:
+    """``check_val_every_n_epoch`` for a fit of ``max_epochs`` epochs, as trainer keywords.
+
+    The config's k is kept when it divides ``max_epochs``; otherwise the fit validates every
+    epoch, so its last epoch is always validated (the plateau stop, the best weights and the
+    learning curve need that; a 1-epoch stage would otherwise never validate). ``null`` (val by
+    steps, ``val_check_interval``) is left alone. Returns ``{}`` when nothing changes.
+
+    Raises:
+        ValueError: for a k that is not a positive integer.
+    """
+    k = (trainer_cfg or {}).get("check_val_every_n_epoch", 1)
+    if k is None:
+        return {}
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ValueError(f"trainer.check_val_every_n_epoch must be a positive integer, got {k!r}")
+    if k == 1 or max_epochs % k == 0:
+        return {}
+    log.info(
+        "validating every epoch: trainer.check_val_every_n_epoch=%d does not divide max_epochs=%d",
+        k,
+        max_epochs,
+    )
+    return {"check_val_every_n_epoch": 1}
+
+
 def apply_threads(cfg: DictConfig) -> None:
     """Set torch's intra-op thread count from ``cfg.threads`` (``None``: leave torch's default)."""
     threads = cfg.get("threads")

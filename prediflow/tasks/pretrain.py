@@ -60,6 +60,7 @@ from prediflow.tasks.common import (
     reseed,
     setup_data,
     stage_logging,
+    val_interval,
     write_json,
 )
 from prediflow.tasks.scoring import evaluate_model, run_summary
@@ -92,6 +93,7 @@ def _trainer(
     kwargs: dict[str, Any] = {
         "max_epochs": int(tcfg["max_epochs"]),
         "default_root_dir": str(out_dir),
+        **val_interval(cfg.trainer, int(tcfg["max_epochs"])),
     }
     # Own CSV + W&B logs for a stage trained inside another run; progress lines (issue #20).
     loggers, callbacks = stage_logging(cfg, out_dir, loggers, callbacks)

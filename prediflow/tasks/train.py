@@ -51,6 +51,7 @@ from prediflow.tasks.common import (
     reseed,
     setup_data,
     training_device,
+    val_interval,
     write_json,
 )
 from prediflow.tasks.pretrain import obtain_predictor
@@ -173,6 +174,7 @@ def build_trainer(
     trainer = instantiate(
         cfg.trainer,
         **accelerator_defaults(cfg.trainer),
+        **val_interval(cfg.trainer, int(cfg.trainer.get("max_epochs") or 0)),
         logger=loggers or False,
         callbacks=[
             *build_callbacks(cfg),

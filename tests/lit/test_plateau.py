@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import runpy
+from pathlib import Path
+
 import lightning as L
 import pytest
 import torch
 from torch.utils.data import DataLoader, TensorDataset
 
 from prediflow.lit.plateau import PlateauStop, plateau_from_config
+from prediflow.metrics.convergence import replay_plateau_stop
+from prediflow.tasks.common import val_interval
 
 # Val metric per epoch: falls for 5 epochs, reaches 0.5 at epoch 5, then stays flat (noisy above).
 CURVE = [1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.52, 0.51, 0.53, 0.5, 0.52, 0.51] + [0.52] * 30
@@ -36,10 +41,13 @@ def loader() -> DataLoader:
     return DataLoader(TensorDataset(torch.zeros(2, 1)), batch_size=1)
 
 
-def fit(tmp_path, stop: PlateauStop, max_epochs: int = 40) -> tuple[L.Trainer, Scripted]:
+def fit(
+    tmp_path, stop: PlateauStop, max_epochs: int = 40, **trainer_kwargs: int
+) -> tuple[L.Trainer, Scripted]:
     module = Scripted()
     trainer = L.Trainer(
         max_epochs=max_epochs,
+        **trainer_kwargs,
         callbacks=[stop],
         logger=False,
         enable_checkpointing=False,
@@ -62,6 +70,40 @@ def test_stops_at_the_plateau_and_restores_the_best_epoch(tmp_path) -> None:
     assert stop.best_step == 12 and stop.best_value == pytest.approx(0.5)
     assert int(module.epoch_of_weights) == 5  # the weights of the best epoch, not the last
     assert stop.summary()["restored_best"]
+
+
+def test_validating_every_second_epoch_decides_on_those_epochs(tmp_path) -> None:
+    # The CPU recipe validates every 2nd epoch; the stop and the best weights come from epochs
+    # 1, 3, 5, ... (0-based) only: CURVE's best, epoch 5, is one of them.
+    stop = PlateauStop(monitor="val/metric", window_frac=0.25, tol=0.01, min_frac=0.0)
+    kwargs = {"check_val_every_n_epoch": 2, **val_interval({"check_val_every_n_epoch": 2}, 40)}
+    trainer, module = fit(tmp_path, stop, **kwargs)
+    assert stop.steps[:4] == [4, 8, 12, 16]  # 2 steps an epoch, val after epochs 1, 3, 5, 7
+    # Points (4, .9) (8, .7) (12, .5) (16, .51): at step 16 the best of the last quarter
+    # (steps > 12) is 0.51, not 1 % below the 0.5 before it: plateau, as with every epoch.
+    assert len(stop.steps) == 4 and stop.stopped_step == 16
+    assert stop.best_step == 12 and int(module.epoch_of_weights) == 5
+
+
+@pytest.mark.parametrize(
+    ("k", "max_epochs", "expected"),
+    [
+        (2, 120, {}),
+        (2, 64, {}),
+        (1, 7, {}),
+        (None, 7, {}),
+        (2, 1, {"check_val_every_n_epoch": 1}),
+        (4, 10, {"check_val_every_n_epoch": 1}),
+    ],
+)
+def test_val_interval_keeps_the_last_epoch_validated(k, max_epochs, expected) -> None:
+    assert val_interval({"check_val_every_n_epoch": k}, max_epochs) == expected
+
+
+@pytest.mark.parametrize("k", [0, -2, 1.5, True, "2"])
+def test_val_interval_rejects_a_bad_k(k) -> None:
+    with pytest.raises(ValueError, match="check_val_every_n_epoch"):
+        val_interval({"check_val_every_n_epoch": k}, 10)
 
 
 def test_min_frac_delays_the_stop(tmp_path) -> None:
@@ -112,3 +154,43 @@ def test_config() -> None:
         plateau_from_config({"patience": 3})
     with pytest.raises(ValueError, match="window_frac"):
         PlateauStop(window_frac=1.5)
+
+
+@pytest.mark.parametrize("every", [1, 2])
+def test_the_replay_decides_as_the_callback_did(tmp_path, every) -> None:
+    # The callback, fitted for real, and the replay of its logged curve agree on the stop and
+    # on the weights kept, at both validation intervals.
+    stop = PlateauStop(monitor="val/metric", window_frac=0.25, tol=0.01, min_frac=0.0)
+    fit(tmp_path, stop, check_val_every_n_epoch=every)
+    steps = [2 * (e + 1) for e in range(len(CURVE))]
+    got = replay_plateau_stop(steps, CURVE, every, 0.25, 0.01, min_steps=0)
+    assert got["stopped_step"] == stop.stopped_step == 16
+    assert got["best_step"] == stop.best_step and got["best"] == pytest.approx(stop.best_value)
+
+
+def test_the_replay_reports_a_curve_that_never_flattens() -> None:
+    falling = [1.0 / (i + 1) for i in range(12)]
+    got = replay_plateau_stop(list(range(1, 13)), falling, every=3)
+    assert got["stopped_step"] is None and got["n_points"] == 4
+    assert got["best_step"] == 12 and got["best"] == pytest.approx(1 / 12)
+    with pytest.raises(ValueError, match="every"):
+        replay_plateau_stop([1, 2], [1.0, 1.0], every=0)
+
+
+def test_replay_script_reads_a_csv_log(tmp_path, capsys) -> None:
+    # Lightning's CSV rows sit at global_step - 1; the script reports PlateauStop's steps.
+    rows = ["epoch,step,val/metric,train/loss"]
+    rows += [f"{e},{2 * (e + 1) - 1},{v}," for e, v in enumerate(CURVE[:12])]
+    rows += ["11,23,,0.1"]  # a training row: no val value
+    log = tmp_path / "metrics.csv"
+    log.write_text("\n".join(rows) + "\n")
+    script = runpy.run_path(str(Path(__file__).resolve().parents[2] / "scripts/replay_plateau.py"))
+    script["main"](
+        [str(log), "--monitor", "val/metric", "--planned-steps", "24", "--min-frac", "0"]
+    )
+    out = capsys.readouterr().out
+    assert "12 evaluations of val/metric, last at step 24" in out
+    assert "every 1: stopped at 16, best 0.5000 at step 12" in out
+    assert "every 2: stopped at 16, best 0.5000 at step 12" in out
+    with pytest.raises(ValueError, match="no column 'val/nope'"):
+        script["main"]([str(log), "--monitor", "val/nope", "--planned-steps", "24"])

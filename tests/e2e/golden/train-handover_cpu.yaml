@@ -185,7 +185,7 @@ trainer:
   precision: 32-true
   gradient_clip_val: 1.0
   log_every_n_steps: 8
-  check_val_every_n_epoch: 1
+  check_val_every_n_epoch: 2
   num_sanity_val_steps: 0
   reload_dataloaders_every_n_epochs: 1
   deterministic: false
