@@ -35,7 +35,9 @@ plateau_stop: {monitor: val/ade_median, window_frac: 0.25, tol: 0.01, min_frac: 
 predictor_plateau_stop: {monitor: val/ade_mean, window_frac: 0.25, tol: 0.01, min_frac: 0.25}
 
 optim:
-  lr: 1.0e-3
+  # The refiner's: 2e-3 reached lr 1e-3's final val median by step 1792 and stopped lower, at
+  # 3040 steps against 3072 (docs/results.md, "Stop 20").
+  lr: 2.0e-3
   warmup_frac: 0.05
   ema_decay: 0.99
 

@@ -258,6 +258,6 @@ recipe:
     vae_epoch_windows: null
     mapping_epoch_windows: null
 optim:
-  lr: 0.001
+  lr: 0.002
   warmup_frac: 0.05
   ema_decay: 0.99

@@ -17,7 +17,7 @@ predictor_plateau_stop:
   tol: 0.01
   min_frac: 0.25
 optim:
-  lr: 0.001
+  lr: 0.002
   weight_decay: 0.0
   warmup_frac: 0.05
   ema_decay: 0.99
