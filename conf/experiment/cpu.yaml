@@ -21,9 +21,10 @@ trainer:
   # docs/results.md, "Moved from config comments").
   max_epochs: 120
   log_every_n_steps: 8
-  # Validate every 2nd epoch (every epoch where k does not divide a stage's epochs): a predictor
+  # Validate every 2nd epoch (every epoch in a stage whose epochs 2 does not divide): a predictor
   # stage's validation runs its 20-step sampler and costs about as much as its training epoch.
-  # Replayed on stop 19's curves, every stage stops at the same step (docs/results.md, "Stop 20").
+  # Replayed on stop 19's curves, the main job's stages stop at the same steps; three of four
+  # det/GCN runs would train longer (scripts/replay_plateau.py; docs/results.md, "Stop 20").
   check_val_every_n_epoch: 2
 
 # Every stage stops when its val metric improved < 1 % over the last quarter of its training
