@@ -254,3 +254,18 @@ def test_data_parameterised_flow_one_step_returns_its_x1_prediction() -> None:
     assert torch.allclose(y_t + ref.velocity(y_t, t0, y_init, cond_h, None), x1_hat, atol=1e-6)
     with pytest.raises(ValueError, match="param"):
         FlowRefiner(4, 6, None, latent=16, depth=1, param="score")
+
+
+def test_the_gcn_node_mix_is_the_adjacency_product_of_every_row_with_its_gradients() -> None:
+    from prediflow.models.refiners.gcn import node_mix
+
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(7, 7, generator=g, requires_grad=True)
+    h = torch.randn(5, 7, 3, generator=g, requires_grad=True)
+    out = node_mix(a, h)
+    ref = torch.stack([a @ h[b] for b in range(5)])  # (B, n, F), row by row
+    assert out.shape == (5, 7, 3) and torch.allclose(out, ref, atol=1e-6)
+    w = torch.randn(5, 7, 3, generator=g)
+    ga, gh = torch.autograd.grad((out * w).sum(), (a, h))
+    ra, rh = torch.autograd.grad((ref * w).sum(), (a, h))
+    assert torch.allclose(ga, ra, atol=1e-5) and torch.allclose(gh, rh, atol=1e-5)

@@ -17,6 +17,19 @@ from torch import Tensor, nn
 from prediflow.models.refiners.base import RegressionRefiner
 
 
+def node_mix(adjacency: Tensor, h: Tensor) -> Tensor:
+    """``A h`` for every batch row, as one GEMM: (n, n) x (B, n, F) -> (B, n, F).
+
+    ``adjacency @ h`` broadcasts into B small (n, n) x (n, F) products; stacking the rows as
+    (n, B F) columns makes it one (n, n) x (n, B F) product. A GCN training step at batch 256,
+    1 thread, quiet 2-core AMD EPYC (stop 20, docs/results.md): 1.13x at the handover shapes
+    (D = 102), 0.98x at hrc_sim's (D = 72). Same values as ``torch.einsum("ij,bjf->bif")``.
+    """
+    B, n, F = h.shape
+    mixed = adjacency @ h.transpose(0, 1).reshape(n, B * F)  # (n, B F)
+    return mixed.view(n, B, F).transpose(0, 1)  # (B, n, F)
+
+
 class GraphConvolution(nn.Module):
     """``y = A (x W) + b`` with learnable ``A`` (nodes, nodes), initialised U(+-1/sqrt(F_out)).
 
@@ -37,7 +50,7 @@ class GraphConvolution(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         """Convolve (B, nodes, F_in) -> (B, nodes, F_out)."""
-        return self.adjacency @ (x @ self.weight) + self.bias
+        return node_mix(self.adjacency, x @ self.weight) + self.bias
 
 
 class GCBlock(nn.Module):
