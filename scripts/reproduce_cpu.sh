@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Every CPU-scale result in docs/results.md, end to end on the simulated study (2-core CPU:
-# about two hours and a quarter). Predictors are trained once and cached under .cache/prediflow/;
+# Every CPU-scale result in docs/results.md, end to end on the simulated study. Not timed whole
+# at the converged recipes: from the stage times of stops 19-20 it is ~3.7 h on 2 cores
+# (docs/results.md, "Stop 20"). Predictors are trained once and cached under .cache/prediflow/;
 # the refiner runs reuse the cached SwiftDiff (predictor.ckpt=auto).
 set -euo pipefail
 cd "$(dirname "$0")/.."
