@@ -7,6 +7,7 @@ import torch
 
 from prediflow.flow import estimate_alpha
 from prediflow.models.refiners import DeterministicRefiner, FlowRefiner, GCNRefiner
+from prediflow.models.refiners.gcn import node_mix
 
 L, D, DR = 4, 6, 3
 NET = dict(latent=32, depth=1, n_heads=2, ff_dim=32, dropout=0.0)
@@ -257,8 +258,6 @@ def test_data_parameterised_flow_one_step_returns_its_x1_prediction() -> None:
 
 
 def test_the_gcn_node_mix_is_the_adjacency_product_of_every_row_with_its_gradients() -> None:
-    from prediflow.models.refiners.gcn import node_mix
-
     g = torch.Generator().manual_seed(0)
     a = torch.randn(7, 7, generator=g, requires_grad=True)
     h = torch.randn(5, 7, 3, generator=g, requires_grad=True)
