@@ -44,9 +44,10 @@ $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=1
 $PY pretrain.py experiment=cpu predictor=swiftdiff_data hydra.run.dir=$OUT/swiftdiff_training/direct
 $PY pretrain.py experiment=cpu mode=eval predictor=swiftdiff_data \
   hydra.run.dir=$OUT/predictors/swiftdiff_direct
-# The velocity (v) and clean-data (x0) parameterisations of the diffusion predictors (options;
-# eps is the default), a SwiftDiff distilled from each teacher, and each teacher at 100 DDIM steps.
-for P in v x0; do
+# The diffusion predictors' other parameterisations: the paper's noise (eps) and the velocity (v);
+# the CPU recipe's default is clean data (x0, conf/recipe/cpu.yaml), trained above. For each, a
+# SwiftDiff distilled from that teacher, and the teacher at 100 DDIM steps.
+for P in eps v; do
   $PY pretrain.py experiment=cpu predictor=transfusion recipe.transfusion.prediction=$P \
     hydra.run.dir=$OUT/predictors_$P/transfusion
   $PY pretrain.py experiment=cpu predictor=humanmac recipe.humanmac.prediction=$P \

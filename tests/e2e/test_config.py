@@ -105,3 +105,20 @@ def test_threads_setting_is_applied_and_checked() -> None:
                 apply_threads(OmegaConf.create({"threads": bad}))
     finally:
         torch.set_num_threads(before)
+
+
+def test_reproduce_cpu_trains_every_parameterisation_besides_the_recipe_default() -> None:
+    """scripts/reproduce_cpu.sh's variant loop covers eps, v and x0 together with the CPU
+    recipe's own default (trained by the main rows), and never retrains that default: a variant
+    equal to it would be a cached duplicate row, and the parameterisation it replaces missing."""
+    import re
+
+    script = (CONF.parent / "scripts" / "reproduce_cpu.sh").read_text()
+    loops = re.findall(r"^for P in ([\w ]+); do$", script, flags=re.M)
+    assert len(loops) == 1, loops
+    variants = loops[0].split()
+    cfg = compose_cfg("pretrain", ["experiment=cpu"])
+    for family in ("transfusion", "humanmac"):
+        default = cfg.recipe[family].prediction
+        assert default not in variants, (family, default, variants)
+        assert sorted([default, *variants]) == ["eps", "v", "x0"], (family, default, variants)
