@@ -12,11 +12,13 @@
   (cross-data and ood-split tests).
 * :func:`write_handover_pickles`, :data:`TINY_HANDOVER`: synthetic handover recordings in the
   dataset's pickle format, and experiment=handover_cpu shrunk to seconds (handover runs).
+* :func:`entry_env`: the environment the entry points and scripts run in as subprocesses.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import pickle
 from pathlib import Path
 
@@ -28,6 +30,16 @@ from prediflow.data.trial import Skeleton, Trial
 from prediflow.data.windows import window_starts
 from prediflow.flow import estimate_alpha
 from tests.conftest import compose_cfg, tiny_overrides
+
+
+# ------------------------------------------------------------------------------- subprocesses
+def entry_env(cache: Path | None = None, **extra: str) -> dict[str, str]:
+    """This process's environment for an entry point run as a subprocess: one torch thread,
+    W&B offline, the model cache at ``cache`` (``None``: the environment's), plus ``extra``."""
+    env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="offline", **extra)
+    if cache is not None:
+        env["PREDIFLOW_CACHE"] = str(cache)
+    return env
 
 
 # ------------------------------------------------------------------------------ model files

@@ -6,7 +6,6 @@ with the basic and the joblib launcher and compares what each job measured.
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,13 +14,14 @@ import pytest
 import yaml
 
 from prediflow.report.schema import read_metrics
+from tests.helpers import entry_env
 
 ROOT = Path(__file__).resolve().parents[2]
 JOBLIB = ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
 
 
 def run(args: list[str], cache: Path, timeout: float = 900) -> str:
-    env = dict(os.environ, WANDB_MODE="offline", PREDIFLOW_CACHE=str(cache), OMP_NUM_THREADS="1")
+    env = entry_env(cache)
     proc = subprocess.run(
         [sys.executable, "train.py", *args],
         cwd=ROOT,

@@ -8,13 +8,14 @@ builds the submitit launcher from it. Nothing is submitted. Needs the ``slurm`` 
 from __future__ import annotations
 
 import importlib.util
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 import yaml
+
+from tests.helpers import entry_env
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -26,7 +27,7 @@ pytestmark = pytest.mark.skipif(
 
 def composed(script: str, *overrides: str) -> dict:
     """The resolved config ``script`` would run with these overrides."""
-    env = dict(os.environ, OMP_NUM_THREADS="1", WANDB_MODE="offline")
+    env = entry_env()
     proc = subprocess.run(
         [sys.executable, script, *overrides, "--cfg", "all", "--resolve"],
         cwd=ROOT,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import compose_cfg, tiny_overrides
-from tests.helpers import TINY_HANDOVER, write_handover_pickles
+from tests.helpers import TINY_HANDOVER, entry_env, write_handover_pickles
 
 ROOT = Path(__file__).resolve().parents[2]
 # Each runs a script in a fresh interpreter at the CPU shapes (bench) or trains two predictors
@@ -21,9 +20,7 @@ pytestmark = pytest.mark.slow
 
 
 def _script(name: str, *args: str, cache: Path | None = None) -> subprocess.CompletedProcess:
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
-    if cache is not None:
-        env["PREDIFLOW_CACHE"] = str(cache)
+    env = entry_env(cache)
     return subprocess.run(
         [sys.executable, str(ROOT / "scripts" / name), *args],
         cwd=ROOT,
@@ -108,16 +105,13 @@ def test_handover_experiment_runs_every_step_and_resumes(tmp_path) -> None:
     table; a rerun skips every step."""
     data = write_handover_pickles(tmp_path / "data", n_normal=10, n_variation=3)
     out = tmp_path / "out"
-    env = {
-        **os.environ,
-        "OMP_NUM_THREADS": "1",
-        "WANDB_MODE": "offline",
-        "PY": sys.executable,
-        "OUT": str(out),
-        "PREDIFLOW_HANDOVER": str(data),
-        "PREDIFLOW_CACHE": str(tmp_path / "cache"),
-        "OVERRIDES": " ".join(TINY_HANDOVER[1:]),  # the script names the experiment itself
-    }
+    env = entry_env(
+        tmp_path / "cache",
+        PY=sys.executable,
+        OUT=str(out),
+        PREDIFLOW_HANDOVER=str(data),
+        OVERRIDES=" ".join(TINY_HANDOVER[1:]),  # the script names the experiment itself
+    )
     script = [str(ROOT / "scripts" / "handover_experiment.sh")]
     proc = subprocess.run(script, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr

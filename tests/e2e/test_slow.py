@@ -3,20 +3,19 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from tests.helpers import entry_env
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _run(args: list[str], tmp: Path) -> subprocess.CompletedProcess:
-    env = dict(
-        os.environ, WANDB_MODE="offline", PREDIFLOW_CACHE=str(tmp / "cache"), OMP_NUM_THREADS="1"
-    )
+    env = entry_env(tmp / "cache")
     proc = subprocess.run(
         [sys.executable, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=1500
     )

@@ -19,7 +19,6 @@ evaluation is deterministic: a standalone evaluation of the DDP model file equal
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -46,6 +45,7 @@ from prediflow.lit.distributed import (
 )
 from prediflow.report.schema import read_metrics
 from tests.conftest import compose_cfg, tiny_overrides
+from tests.helpers import entry_env
 
 ROOT = Path(__file__).resolve().parents[2]
 CPU_DDP = ["trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2"]
@@ -204,7 +204,7 @@ def test_rank_seed_gives_each_rank_its_own_draws() -> None:
 
 # ---------------------------------------------------------------------------------- end to end
 def run_entry(args: list[str], cache: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ, WANDB_MODE="offline", PREDIFLOW_CACHE=str(cache), OMP_NUM_THREADS="1")
+    env = entry_env(cache)
     for key in RANK_VARIABLES:
         env.pop(key, None)
     proc = subprocess.run(

@@ -5,7 +5,6 @@ Each test runs the real ``train.py`` in subprocesses (``-m slow``).
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -16,6 +15,7 @@ import pytest
 import torch
 
 from prediflow.report.schema import read_metrics
+from tests.helpers import entry_env
 
 ROOT = Path(__file__).resolve().parents[2]
 LAST = Path("checkpoints") / "last.ckpt"
@@ -23,7 +23,7 @@ TINY = ["experiment=tiny", "trainer.max_epochs=6", "data.samples_per_epoch=320"]
 
 
 def env_for(cache: Path) -> dict[str, str]:
-    return dict(os.environ, WANDB_MODE="offline", PREDIFLOW_CACHE=str(cache), OMP_NUM_THREADS="1")
+    return entry_env(cache)
 
 
 def start(args: list[str], cache: Path) -> subprocess.Popen:
