@@ -52,6 +52,10 @@ plateau_stop: null
 # than the held pose on hrc_sim), so the CPU recipe watches the ADE of its sample mean
 # (val/ade_mean; val/energy_score and val/ade_best are logged too). null: train max_epochs.
 predictor_plateau_stop: null
+# The same for a distilled student (predictor=swiftdiff): its val/loss is its distillation loss
+# against the teacher's samples on held-out windows, which goes on falling (its spread still
+# growing) after its sample mean has reached the teacher's. null: train max_epochs.
+distill_plateau_stop: null
 
 optim:
   lr: 2.5e-4

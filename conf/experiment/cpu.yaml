@@ -34,6 +34,10 @@ trainer:
 # docs/results.md, "Moved from config comments").
 plateau_stop: {monitor: val/ade_median, window_frac: 0.25, tol: 0.01, min_frac: 0.25}
 predictor_plateau_stop: {monitor: val/ade_mean, window_frac: 0.25, tol: 0.01, min_frac: 0.25}
+# The distilled student on its val distillation loss: its sample mean reaches the teacher's within
+# ~500 steps, while its loss and its spread go on improving (stopped on the mean, it kept step
+# 256's weights: best-of-50 0.155 against 0.149 after 2048 steps; docs/results.md, "Stop 21").
+distill_plateau_stop: {monitor: val/loss, window_frac: 0.25, tol: 0.01, min_frac: 0.25}
 
 optim:
   # The refiner's: 2e-3 reached lr 1e-3's final val median by step 1792 and stopped lower, at

@@ -43,9 +43,10 @@ train:
   target_bank: ${recipe.swiftdiff.target_bank}
   # Validation sample metrics (val/ade_best, val/ade_median, val/ade_mean of the saved EMA
   # weights with this many samples per window; 0: only val/loss) and the plateau stop
-  # (prediflow/lit/plateau.py; null: train all max_epochs). Both from the run's config.
+  # (prediflow/lit/plateau.py; null: train all max_epochs; a distilled student's own one, on
+  # its distillation loss). Both from the run's config.
   val_n: ${oc.select:eval.predictor_val_n,0}
-  plateau: ${oc.select:predictor_plateau_stop,null}
+  plateau: ${oc.select:distill_plateau_stop,null}
   one_step:
     max_epochs: ${recipe.swiftdiff.one_step_epochs}
     lr: 1.0e-4

@@ -10,3 +10,5 @@ train:
   max_epochs: ${recipe.swiftdiff.data_epochs}
   lr: ${recipe.swiftdiff.data_lr}
   target_bank: null
+  # No teacher: judged like the zoo's predictors trained on data (predictor_plateau_stop).
+  plateau: ${oc.select:predictor_plateau_stop,null}

@@ -93,6 +93,16 @@ def predictor_metric(run_dir: str | Path) -> str:
     return PREDICTOR_METRIC if PREDICTOR_METRIC in header else PREDICTOR_FALLBACK
 
 
+def stage_metric(pcfg: Mapping[str, Any] | None, run_dir: str | Path) -> str:
+    """The val key a predictor stage is judged on: the monitor of its own plateau stop
+    (``predictor.train.plateau.monitor``, e.g. a distilled student's ``val/loss``) when its
+    config names one, else :func:`predictor_metric`."""
+    train = (pcfg or {}).get("train")
+    plateau = train.get("plateau") if isinstance(train, Mapping) else None
+    monitor = plateau.get("monitor") if isinstance(plateau, Mapping) else None
+    return str(monitor) if monitor else predictor_metric(run_dir)
+
+
 def find_metrics_csv(run_dir: str | Path) -> Path | None:
     """The CSV log of a run directory, or None if it has none.
 

@@ -48,7 +48,7 @@ from prediflow.models.build import build_predictor_net, dims_of, plain, predicto
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.models.predictors.distill import Distiller, build_target_bank
 from prediflow.pipeline import PrediFlow
-from prediflow.report.curves import predictor_metric, run_convergence
+from prediflow.report.curves import run_convergence, stage_metric
 from prediflow.report.wandb_run import log_run_results
 from prediflow.tasks.common import (
     apply_threads,
@@ -454,8 +454,9 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         metrics["config"]["train_mode"] = str(cfg.predictor.train.get("mode", "data"))
         metrics["config"]["prediction"] = diffusion_prediction(cfg.predictor)
         metrics["wall_s"] = time.perf_counter() - start
-        if cfg.mode == "train":  # the ADE of the val sample mean (or val/loss)
-            metrics["convergence"] = run_convergence(out_dir, predictor_metric(out_dir))
+        if cfg.mode == "train":  # on the stage's plateau monitor (else its val sample mean)
+            pcfg = plain(cfg.predictor)
+            metrics["convergence"] = run_convergence(out_dir, stage_metric(pcfg, out_dir))
     write_json(out_dir / "metrics.json", metrics)
     log_run_results(loggers, metrics, model, dm, out_dir, seed=int(cfg.seed))
     close_loggers(loggers)

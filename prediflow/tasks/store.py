@@ -21,7 +21,7 @@ from prediflow.data.cachefs import cache_lock
 from prediflow.lit.distributed import process_rank, single_process, wait_for_rank_zero
 from prediflow.modelfile import check_data_signature, load_model_file, save_model_file
 from prediflow.models.build import build_predictor_net, dims_of, plain
-from prediflow.report.curves import predictor_metric, run_convergence
+from prediflow.report.curves import run_convergence, stage_metric
 from prediflow.tasks.common import config_hash
 
 log = logging.getLogger(__name__)
@@ -184,8 +184,11 @@ def stage_dirs(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> dict[str, Path
 
 
 def stage_convergence(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> dict[str, Any]:
-    """Convergence verdicts of a run's predictor stages (see :func:`stage_dirs`)."""
+    """Convergence verdicts of a run's predictor stages (see :func:`stage_dirs`), each on its
+    own plateau monitor (:func:`~prediflow.report.curves.stage_metric`)."""
+    pcfg = plain(pcfg)
+    stage_cfg = {"teacher": pcfg.get("teacher"), "predictor": pcfg}
     return {
-        name: dict(run_convergence(d, predictor_metric(d)), dir=str(d))
+        name: dict(run_convergence(d, stage_metric(stage_cfg[name], d)), dir=str(d))
         for name, d in stage_dirs(pcfg, cfg, dm).items()
     }

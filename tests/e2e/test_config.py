@@ -122,3 +122,18 @@ def test_reproduce_cpu_trains_every_parameterisation_besides_the_recipe_default(
         default = cfg.recipe[family].prediction
         assert default not in variants, (family, default, variants)
         assert sorted([default, *variants]) == ["eps", "v", "x0"], (family, default, variants)
+
+
+def test_cpu_recipe_stops_each_predictor_stage_on_its_own_metric() -> None:
+    """experiment=cpu: the teacher and the diffusion predictors trained on data stop on the ADE
+    of their val sample mean, the distilled student on its val distillation loss; no plateau
+    stop (all epochs) without the experiment. (DLow's stages train fixed epochs.)"""
+    monitors = {}
+    for predictor in ("swiftdiff", "swiftdiff_data", "transfusion", "humanmac"):
+        cfg = compose_cfg("pretrain", ["experiment=cpu", f"predictor={predictor}"])
+        monitors[predictor] = cfg.predictor.train.plateau.monitor
+        if predictor == "swiftdiff":
+            monitors["teacher"] = cfg.predictor.teacher.train.plateau.monitor
+        assert compose_cfg("pretrain", [f"predictor={predictor}"]).predictor.train.plateau is None
+    assert monitors.pop("swiftdiff") == "val/loss"
+    assert set(monitors.values()) == {"val/ade_mean"}, monitors

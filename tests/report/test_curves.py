@@ -18,6 +18,7 @@ from prediflow.report.curves import (
     read_curves,
     run_convergence,
     split_fits,
+    stage_metric,
     verdict_line,
 )
 from prediflow.report.runs import group_runs, load_runs
@@ -191,6 +192,18 @@ def test_stage_folders_without_a_run_logger(tmp_path: Path) -> None:
     os.utime(old, (1, 1))
     assert find_metrics_csv(tmp_path) == new
     assert read_curve(tmp_path, "val/loss").values == [2.0]
+
+
+def test_a_predictor_stage_is_judged_on_its_own_plateau_monitor(tmp_path: Path) -> None:
+    header = "step,val/loss,val/ade_mean\n1,3,2\n"
+    sampled = write(tmp_path / "new" / "csv" / "metrics.csv", header)
+    write(tmp_path / "old" / "csv" / "metrics.csv", "step,val/loss\n1,3.0\n")
+    student = {"train": {"plateau": {"monitor": "val/loss", "tol": 0.01}}}
+    assert stage_metric(student, sampled.parents[1]) == "val/loss"
+    # No monitor of its own: the ADE of its val sample mean, or val/loss in a log without it.
+    for pcfg in (None, {}, {"train": {"plateau": None}}, {"train": {"plateau": {"tol": 0.01}}}):
+        assert stage_metric(pcfg, tmp_path / "new") == "val/ade_mean"
+        assert stage_metric(pcfg, tmp_path / "old") == "val/loss"
 
 
 def test_verdict_lines() -> None:

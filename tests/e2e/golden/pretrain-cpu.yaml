@@ -16,6 +16,11 @@ predictor_plateau_stop:
   window_frac: 0.25
   tol: 0.01
   min_frac: 0.25
+distill_plateau_stop:
+  monitor: val/loss
+  window_frac: 0.25
+  tol: 0.01
+  min_frac: 0.25
 refiner: null
 eval_ddim_steps: null
 eval:
@@ -139,7 +144,7 @@ predictor:
     target_bank: 16384
     val_n: 8
     plateau:
-      monitor: val/ade_mean
+      monitor: val/loss
       window_frac: 0.25
       tol: 0.01
       min_frac: 0.25

@@ -8,6 +8,7 @@ ckpt_path: null
 resume: auto
 plateau_stop: null
 predictor_plateau_stop: null
+distill_plateau_stop: null
 refiner: null
 eval_ddim_steps: null
 eval:

@@ -16,6 +16,11 @@ predictor_plateau_stop:
   window_frac: 0.25
   tol: 0.01
   min_frac: 0.25
+distill_plateau_stop:
+  monitor: val/loss
+  window_frac: 0.25
+  tol: 0.01
+  min_frac: 0.25
 optim:
   lr: 0.002
   weight_decay: 0.0
@@ -152,7 +157,7 @@ predictor:
     target_bank: 16384
     val_n: 8
     plateau:
-      monitor: val/ade_mean
+      monitor: val/loss
       window_frac: 0.25
       tol: 0.01
       min_frac: 0.25

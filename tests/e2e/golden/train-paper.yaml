@@ -8,6 +8,7 @@ resume: auto
 init_refiner: null
 plateau_stop: null
 predictor_plateau_stop: null
+distill_plateau_stop: null
 optim:
   lr: 0.00025
   weight_decay: 0.0
