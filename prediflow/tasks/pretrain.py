@@ -455,7 +455,6 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         metrics["config"]["prediction"] = diffusion_prediction(cfg.predictor)
         metrics["wall_s"] = time.perf_counter() - start
         if cfg.mode == "train":  # on the stage's plateau monitor (else its val sample mean)
-            pcfg = plain(cfg.predictor)
             metrics["convergence"] = run_convergence(out_dir, stage_metric(pcfg, out_dir))
     write_json(out_dir / "metrics.json", metrics)
     log_run_results(loggers, metrics, model, dm, out_dir, seed=int(cfg.seed))

@@ -22,15 +22,11 @@ LAST = Path("checkpoints") / "last.ckpt"
 TINY = ["experiment=tiny", "trainer.max_epochs=6", "data.samples_per_epoch=320"]
 
 
-def env_for(cache: Path) -> dict[str, str]:
-    return entry_env(cache)
-
-
 def start(args: list[str], cache: Path) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "train.py", *args],
         cwd=ROOT,
-        env=env_for(cache),
+        env=entry_env(cache),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -128,7 +124,7 @@ def test_kill_9_mid_predictor_training_resumes_the_stage(tmp_path) -> None:
         return subprocess.Popen(
             [sys.executable, "pretrain.py", *args, f"hydra.run.dir={run}"],
             cwd=ROOT,
-            env=env_for(cache),
+            env=entry_env(cache),
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
