@@ -24,7 +24,7 @@ from typing import Any
 import lightning as L
 import torch
 
-from prediflow.metrics.convergence import plateau_verdict
+from prediflow.metrics.convergence import DEFAULT_MONITOR, plateau_verdict
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +51,7 @@ class PlateauStop(L.Callback):
 
     def __init__(
         self,
-        monitor: str = "val/ade_median",
+        monitor: str = DEFAULT_MONITOR,
         window_frac: float = 0.25,
         tol: float = 0.01,
         min_frac: float = 0.25,

@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from typing import Any
 
 MIN_POINTS = 4
+# The metric a plateau stop watches when its config names none (prediflow.lit.plateau.PlateauStop).
+DEFAULT_MONITOR = "val/ade_median"
 
 
 def _verdict(metric: str | None, window_frac: float, tol: float, **fields: Any) -> dict[str, Any]:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from prediflow.metrics.convergence import plateau_verdict
+from prediflow.metrics.convergence import DEFAULT_MONITOR, plateau_verdict
 
 log = logging.getLogger(__name__)
 
@@ -94,13 +94,18 @@ def predictor_metric(run_dir: str | Path) -> str:
 
 
 def stage_metric(pcfg: Mapping[str, Any] | None, run_dir: str | Path) -> str:
-    """The val key a predictor stage is judged on: the monitor of its own plateau stop
-    (``predictor.train.plateau.monitor``, e.g. a distilled student's ``val/loss``) when its
-    config names one, else :func:`predictor_metric`."""
+    """The val key a predictor stage is judged on: the metric its own plateau stop watched.
+
+    That is ``predictor.train.plateau.monitor`` (e.g. a distilled student's ``val/loss``), or
+    :data:`~prediflow.metrics.convergence.DEFAULT_MONITOR` for a plateau stop that names no
+    monitor (what :class:`~prediflow.lit.plateau.PlateauStop` then watches); a stage with no
+    plateau stop is judged on :func:`predictor_metric`.
+    """
     train = (pcfg or {}).get("train")
     plateau = train.get("plateau") if isinstance(train, Mapping) else None
-    monitor = plateau.get("monitor") if isinstance(plateau, Mapping) else None
-    return str(monitor) if monitor else predictor_metric(run_dir)
+    if not isinstance(plateau, Mapping):
+        return predictor_metric(run_dir)
+    return str(plateau.get("monitor") or DEFAULT_MONITOR)
 
 
 def find_metrics_csv(run_dir: str | Path) -> Path | None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from prediflow.lit.plateau import PlateauStop
 from prediflow.metrics.convergence import plateau_step, plateau_verdict
 from prediflow.report.curves import (
     find_metrics_csv,
@@ -200,8 +201,11 @@ def test_a_predictor_stage_is_judged_on_its_own_plateau_monitor(tmp_path: Path) 
     write(tmp_path / "old" / "csv" / "metrics.csv", "step,val/loss\n1,3.0\n")
     student = {"train": {"plateau": {"monitor": "val/loss", "tol": 0.01}}}
     assert stage_metric(student, sampled.parents[1]) == "val/loss"
-    # No monitor of its own: the ADE of its val sample mean, or val/loss in a log without it.
-    for pcfg in (None, {}, {"train": {"plateau": None}}, {"train": {"plateau": {"tol": 0.01}}}):
+    # A plateau stop without a monitor watched PlateauStop's default, and is judged on it.
+    unnamed = {"train": {"plateau": {"tol": 0.01}}}
+    assert stage_metric(unnamed, sampled.parents[1]) == PlateauStop().monitor == "val/ade_median"
+    # No plateau stop: the ADE of its val sample mean, or val/loss in a log without it.
+    for pcfg in (None, {}, {"train": {"plateau": None}}):
         assert stage_metric(pcfg, tmp_path / "new") == "val/ade_mean"
         assert stage_metric(pcfg, tmp_path / "old") == "val/loss"
 
