@@ -24,7 +24,7 @@ from typing import Any
 import lightning as L
 import torch
 
-from prediflow.metrics.convergence import DEFAULT_MONITOR, plateau_verdict
+from prediflow.metrics.convergence import DEFAULT_MONITOR, stop_decision
 
 log = logging.getLogger(__name__)
 
@@ -94,10 +94,9 @@ class PlateauStop(L.Callback):
             self.best_value, self.best_step = value, step
             if self.keep_best:
                 self.best_state = cpu_copy(pl_module.state_dict())
-        verdict = plateau_verdict(
-            self.steps, self.values, self.window_frac, self.tol, self.monitor
+        stop, verdict = stop_decision(
+            self.steps, self.values, self.window_frac, self.tol, self.min_steps, self.monitor
         )
-        stop = bool(verdict["plateau"]) and step >= self.min_steps
         # Under DDP every rank must stop at the same step (any rank's verdict stops all).
         stop = trainer.strategy.reduce_boolean_decision(stop, all=False)
         if stop and not trainer.should_stop:

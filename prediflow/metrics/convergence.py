@@ -143,6 +143,27 @@ def plateau_verdict(
     return _verdict(metric, window_frac, tol, plateau=rel < tol, rel_change=rel, **fields)
 
 
+def stop_decision(
+    steps: Sequence[int],
+    values: Sequence[float],
+    window_frac: float,
+    tol: float,
+    min_steps: int,
+    metric: str | None = None,
+) -> tuple[bool, dict[str, Any]]:
+    """Does a plateau stop end training after the last point of a curve, and on what verdict?
+
+    True when :func:`plateau_verdict` says plateau and the last step is at least ``min_steps``
+    (a stop's floor). The one decision of :class:`~prediflow.lit.plateau.PlateauStop` and of
+    :func:`replay_plateau_stop`.
+
+    Returns:
+        ``(stop, verdict)``.
+    """
+    verdict = plateau_verdict(steps, values, window_frac, tol, metric)
+    return bool(verdict["plateau"]) and int(steps[-1]) >= min_steps, verdict
+
+
 def replay_plateau_stop(
     steps: Sequence[int],
     values: Sequence[float],
@@ -187,8 +208,7 @@ def replay_plateau_stop(
         kept_v.append(float(v))
         if math.isfinite(float(v)) and float(v) < best:
             best, best_step = float(v), int(s)
-        verdict = plateau_verdict(kept_s, kept_v, window_frac, tol)
-        if verdict["plateau"] and int(s) >= min_steps:
+        if stop_decision(kept_s, kept_v, window_frac, tol, min_steps)[0]:
             return {
                 "stopped_step": int(s),
                 "best_step": best_step,

@@ -11,7 +11,7 @@ import torch
 from torch.utils.data import DataLoader, TensorDataset
 
 from prediflow.lit.plateau import PlateauStop, plateau_from_config
-from prediflow.metrics.convergence import replay_plateau_stop
+from prediflow.metrics.convergence import plateau_verdict, replay_plateau_stop, stop_decision
 from prediflow.tasks.common import val_interval
 
 # Val metric per epoch: falls for 5 epochs, reaches 0.5 at epoch 5, then stays flat (noisy above).
@@ -194,3 +194,13 @@ def test_replay_script_reads_a_csv_log(tmp_path, capsys) -> None:
     assert "every 2: stopped at 16, best 0.5000 at step 12" in out
     with pytest.raises(ValueError, match="no column 'val/nope'"):
         script["main"]([str(log), "--monitor", "val/nope", "--planned-steps", "24"])
+
+
+def test_stop_decision_is_the_verdict_above_the_floor() -> None:
+    steps = list(range(100, 1100, 100))
+    flat = [0.5, 0.3, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2, 0.2]
+    stop, verdict = stop_decision(steps, flat, 0.25, 0.01, min_steps=1000, metric="m")
+    assert stop and verdict == plateau_verdict(steps, flat, 0.25, 0.01, "m")
+    assert not stop_decision(steps, flat, 0.25, 0.01, min_steps=1001)[0]  # below the floor
+    falling = [1.0 / s for s in steps]
+    assert not stop_decision(steps, falling, 0.25, 0.01, min_steps=0)[0]
