@@ -40,6 +40,7 @@ from prediflow.lit.distributed import (
     single_process,
     wait_for_rank_zero,
 )
+from prediflow.lit.heartbeat import ProgressLog
 from prediflow.lit.plateau import plateau_from_config
 from prediflow.lit.predictor_module import PredictorModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
@@ -313,8 +314,12 @@ def attach_target_bank(trainee: nn.Module, tcfg: dict[str, Any], cfg: DictConfig
         return
     reseed(int(cfg.seed), dm)
     start = time.perf_counter()
+    log.info("teacher-target bank: running the teacher on %d training windows", int(size))
     windows = augmented_windows(dm, int(tcfg.get("batch_size") or dm.batch_size))
-    bank = build_target_bank(trainee.student, trainee.teacher, trainee.stage, windows, int(size))
+    progress = ProgressLog("teacher-target bank")
+    bank = build_target_bank(
+        trainee.student, trainee.teacher, trainee.stage, windows, int(size), on_batch=progress
+    )
     trainee.use_bank(bank)
     log.info("teacher-target bank: %d windows in %.1f s", len(bank), time.perf_counter() - start)
 

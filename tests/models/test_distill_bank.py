@@ -122,3 +122,17 @@ def test_pretrain_distils_with_a_bank(tmp_path, cache_dir, caplog) -> None:
         metrics, _ = run(cfg)
     assert any("teacher-target bank: 64 windows" in r.getMessage() for r in caplog.records)
     assert metrics["test"]["ade_best"] > 0
+
+
+def test_bank_progress_counts_windows_up_to_its_size() -> None:
+    student, teacher = models()
+    seen: list[tuple[int, int]] = []
+    build_target_bank(
+        student,
+        teacher,
+        "student",
+        windows(8, 5),
+        size=20,
+        on_batch=lambda d, t: seen.append((d, t)),
+    )
+    assert seen == [(8, 20), (16, 20), (20, 20)]  # the last batch is cut to the bank's size

@@ -26,7 +26,7 @@ teacher is unwrapped. Teachers should be in eval mode (dropout); :class:`Distill
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import torch
 import torch.nn.functional as F
@@ -203,6 +203,7 @@ def build_target_bank(
     windows: Iterable[Tensor],
     size: int,
     generator: torch.Generator | None = None,
+    on_batch: Callable[[int, int], None] | None = None,
 ) -> TargetBank:
     """Run the teacher on ``size`` training windows once and keep what the student regresses on.
 
@@ -213,6 +214,7 @@ def build_target_bank(
         windows: batches of flat full windows (B, T, D), augmented as training sees them.
         size: W, triples to keep (>= 1).
         generator: RNG of the start noise and the teacher's completion noise.
+        on_batch: called with ``(windows done, size)`` after each batch (progress lines).
 
     Raises:
         ValueError: ``size < 1``, or ``windows`` ran out before ``size`` windows.
@@ -228,6 +230,8 @@ def build_target_bank(
         noises.append(x_T)
         targets.append(teacher_target(teacher, stage, cond, x_T, generator))
         total += len(cond)
+        if on_batch is not None:
+            on_batch(min(total, size), size)
         if total >= size:
             break
     if total < size:
