@@ -114,6 +114,11 @@ def robot_conditioned(cfg: Any) -> bool:
     return bool(cfg.get("robot_cond", False)) and refiner.get("name") not in (None, "none")
 
 
+def train_mode(pcfg: Any) -> str:
+    """How a predictor config is trained: ``distill`` (from its teacher) or ``data``."""
+    return str(((pcfg or {}).get("train") or {}).get("mode", "data"))
+
+
 def predictor_seed(pcfg: Any) -> int | None:
     """A predictor config's own training seed (``predictor.seed``), or None.
 
@@ -127,6 +132,15 @@ def predictor_seed(pcfg: Any) -> int | None:
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ValueError(f"predictor.seed must be an integer or null, got {seed!r}")
     return seed
+
+
+def diffusion_prediction(pcfg: Any) -> str | None:
+    """The ``prediction`` (eps, v, x0) of a diffusion predictor or of a distilled one's teacher
+    (None: not a diffusion model, e.g. DLow or SwiftDiff trained on data)."""
+    if train_mode(pcfg) == "distill" and "teacher" in pcfg:
+        return diffusion_prediction(pcfg["teacher"])
+    value = (pcfg.get("net") or {}).get("prediction")
+    return None if value is None else str(value)
 
 
 def build_predictor_net(pcfg: Any, dims: Dims | Mapping[str, Any]) -> nn.Module:

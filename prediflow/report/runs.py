@@ -211,8 +211,8 @@ def read_run(path: Path) -> Run:
         )
     config = dict(data["config"])
     if str(config.get("refiner") or "none").lower() == "none":
-        # Runs written before ``train_mode`` was recorded (and train.py's refiner=none runs)
-        # used the predictor's default route.
+        # Runs written before ``train_mode`` was recorded (train.py's refiner=none runs before
+        # stop 22 too) used the predictor's default route.
         config.setdefault("train_mode", default_train_mode(config))
         # ... and before ``prediction`` was recorded, every diffusion predictor was an ε-model.
         if config.get("prediction") is None:

@@ -341,14 +341,6 @@ def _distil(
     return student
 
 
-def diffusion_prediction(pcfg: Any) -> str | None:
-    """The ``prediction`` (eps, v, x0) of a diffusion predictor or of a distilled one's teacher."""
-    if str(pcfg.get("train", {}).get("mode", "data")) == "distill" and "teacher" in pcfg:
-        return diffusion_prediction(pcfg["teacher"])
-    value = (pcfg.get("net") or {}).get("prediction")
-    return None if value is None else str(value)
-
-
 def obtain_predictor_from(pcfg: dict[str, Any], cfg: DictConfig, dm: Any) -> nn.Module:
     """The predictor for ``pcfg``: from its ``ckpt`` file, or ``auto`` (cached or trained now)."""
     pcfg = plain(pcfg)
@@ -455,9 +447,6 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], dict[str, Any]]:
         metrics = evaluate_model(cfg_eval, model, dm, int(cfg.eval.n), 1, "mean")
         metrics["config"] = run_summary(cfg_eval)
         metrics["config"]["ddim_steps"] = getattr(predictor, "ddim_steps", None)
-        # distill or data: the report names SwiftDiff's two training routes apart.
-        metrics["config"]["train_mode"] = str(cfg.predictor.train.get("mode", "data"))
-        metrics["config"]["prediction"] = diffusion_prediction(cfg.predictor)
         metrics["wall_s"] = time.perf_counter() - start
         if cfg.mode == "train":  # on the stage's plateau monitor (else its val sample mean)
             metrics["convergence"] = run_convergence(out_dir, stage_metric(pcfg, out_dir))

@@ -17,7 +17,12 @@ from omegaconf import DictConfig
 from prediflow.evaluation import choose_shrink, evaluate_split, time_pipeline
 from prediflow.knn import DEFAULT_STRIDE, move_reference, reference_from_datamodule
 from prediflow.lit.heartbeat import ProgressLog
-from prediflow.models.build import predictor_seed, robot_conditioned
+from prediflow.models.build import (
+    diffusion_prediction,
+    predictor_seed,
+    robot_conditioned,
+    train_mode,
+)
 from prediflow.pipeline import PrediFlow
 from prediflow.report.summary import format_duration
 from prediflow.tasks.common import eval_device
@@ -131,6 +136,10 @@ def run_summary(cfg: DictConfig) -> dict[str, Any]:
         "robot_cond": robot_conditioned(cfg),
         "agg": str(cfg.agg),
         "predictor": cfg.predictor.name,
+        # distill or data, and the diffusion parameterisation (of the teacher when distilled):
+        # the report names SwiftDiff's training routes and the eps / v / x0 variants apart.
+        "train_mode": train_mode(cfg.predictor),
+        "prediction": diffusion_prediction(cfg.predictor),
         "data": cfg.data.name,
         "seed": int(cfg.seed),
         # The seed the predictor was trained from; None: a cached predictor shared by every seed.

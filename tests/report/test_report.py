@@ -424,8 +424,8 @@ def test_reevaluations_do_not_split_or_double_groups(tmp_path: Path) -> None:
 
 
 def test_predictor_runs_without_train_mode_get_the_default_route(tmp_path: Path) -> None:
-    # Older metrics.json files (and train.py's refiner=none runs) do not record train_mode; a
-    # distilled SwiftDiff must still merge with the pretrain evaluation that does.
+    # Older metrics.json files (train.py's refiner=none runs before stop 22 too) do not record
+    # train_mode; a distilled SwiftDiff must still merge with the pretrain evaluation that does.
     for name, extra in (("old", {}), ("new", {"train_mode": "distill"})):
         d = tmp_path / name
         d.mkdir()

@@ -48,7 +48,7 @@ def test_pretrain_writes_metrics_schema(tmp_path, cache_dir) -> None:
 
 
 def test_diffusion_prediction_of_each_training_route() -> None:
-    from prediflow.tasks.pretrain import diffusion_prediction
+    from prediflow.models.build import diffusion_prediction
 
     for name in ("transfusion", "swiftdiff", "dlow"):
         for prediction in ("eps", "v"):
@@ -69,6 +69,19 @@ def test_diffusion_prediction_of_each_training_route() -> None:
         diffusion_prediction(compose_cfg("pretrain", ["predictor=swiftdiff_data"]).predictor)
         is None
     )
+
+
+def test_train_runs_record_how_their_predictor_was_trained() -> None:
+    """train.py's runs (refiner=none included) name their predictor's route and
+    parameterisation as pretrain.py's do (above), so the report labels one predictor one way."""
+    from prediflow.tasks.scoring import run_summary
+
+    cpu = run_summary(compose_cfg("train", ["experiment=cpu", "refiner=none"]))
+    assert (cpu["train_mode"], cpu["prediction"]) == ("distill", "x0")  # the x0 teacher
+    v = compose_cfg("train", ["experiment=cpu", "recipe.transfusion.prediction=v"])
+    assert run_summary(v)["prediction"] == "v"
+    data = run_summary(compose_cfg("train", ["experiment=cpu", "predictor=swiftdiff_data"]))
+    assert (data["train_mode"], data["prediction"]) == ("data", None)
 
 
 def test_swiftdiff_data_is_the_student_trained_on_data_with_its_own_schedule() -> None:
