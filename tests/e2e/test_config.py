@@ -137,3 +137,22 @@ def test_cpu_recipe_stops_each_predictor_stage_on_its_own_metric() -> None:
         assert compose_cfg("pretrain", [f"predictor={predictor}"]).predictor.train.plateau is None
     assert monitors.pop("swiftdiff") == "val/loss"
     assert set(monitors.values()) == {"val/ade_mean"}, monitors
+
+
+def test_size_cpu_wide_widens_only_the_predictor() -> None:
+    """size=cpu_wide is size=cpu with the latent-384 predictor of docs/results.md "Stop 22",
+    spelt as those overrides were, so the models cached by the study's runs are the ones reused."""
+    from omegaconf import OmegaConf
+
+    def plain(overrides: list[str]) -> dict:
+        cfg = compose_cfg("train", ["experiment=cpu", *overrides])
+        return {k: OmegaConf.to_container(cfg[k], resolve=True) for k in ("size", "predictor")}
+
+    wide = plain(["size=cpu_wide"])
+    spelt = plain(
+        ["size.transfusion.latent=384", "size.transfusion.ff_dim=768", "size.swiftdiff.latent=384"]
+    )
+    cpu = plain([])
+    assert wide["size"] == spelt["size"] and wide["predictor"] == spelt["predictor"]
+    changed = {k for k in cpu["size"] if cpu["size"][k] != wide["size"][k]}
+    assert changed == {"transfusion", "swiftdiff"}  # the refiners, HumanMAC and DLow as in cpu
