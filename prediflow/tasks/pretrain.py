@@ -45,7 +45,13 @@ from prediflow.lit.plateau import plateau_from_config
 from prediflow.lit.predictor_module import PredictorModule
 from prediflow.lit.resume import EpochCheckpoint, SafeCheckpointIO
 from prediflow.modelfile import save_model_file
-from prediflow.models.build import build_predictor_net, dims_of, plain, predictor_seed
+from prediflow.models.build import (
+    build_predictor_net,
+    dims_of,
+    plain,
+    predictor_seed,
+    train_mode,
+)
 from prediflow.models.predictors.base import FrozenPredictor
 from prediflow.models.predictors.distill import Distiller, build_target_bank
 from prediflow.pipeline import PrediFlow
@@ -218,7 +224,7 @@ def _train_predictor(
 ) -> nn.Module:
     dims = dims_of(dm)
     tcfg = pcfg["train"]
-    mode = tcfg.get("mode", "data")
+    mode = train_mode(pcfg)
     if mode == "data":
         predictor = build_predictor_net(pcfg, dims)
         stages = tcfg.get("stages")
