@@ -143,6 +143,21 @@ def diffusion_prediction(pcfg: Any) -> str | None:
     return None if value is None else str(value)
 
 
+def predictor_width(pcfg: Any) -> int | None:
+    """The latent width of a predictor config's network (``predictor.net.latent``), or None for
+    a network without one (DLow: ``nz`` and ``hidden``); ``size=cpu`` and ``size=cpu_wide``
+    differ here."""
+    value = ((pcfg or {}).get("net") or {}).get("latent")
+    return None if value is None else int(value)
+
+
+def teacher_width(pcfg: Any) -> int | None:
+    """The latent width of a distilled predictor's teacher, or None when trained on data."""
+    if train_mode(pcfg) != "distill" or "teacher" not in pcfg:
+        return None
+    return predictor_width(pcfg["teacher"])
+
+
 def build_predictor_net(pcfg: Any, dims: Dims | Mapping[str, Any]) -> nn.Module:
     """Build ``predictor.net`` for the data (a registered class, never an imported target)."""
     pcfg, dims = plain(pcfg), Dims.of(dims)

@@ -56,6 +56,10 @@ REFINER_NAMES = {
 SEED_KEYS = ("seed", "predictor_seed")
 # Provenance, not configuration: a re-evaluation of a checkpoint names the file it read.
 PROVENANCE_KEYS = ("ckpt",)
+# Config keys that newer runs record and older ones lack (stop 22: train_mode, prediction;
+# stop 23: the networks' widths). A run without one is taken to match the one group that agrees
+# with it on everything else (:func:`group_runs`).
+LATER_KEYS = ("train_mode", "prediction", "predictor_latent", "teacher_latent")
 
 
 @dataclass(frozen=True)
@@ -328,19 +332,58 @@ def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
     Returns:
         One :class:`RunGroup` per distinct config, in first-seen order.
     """
+    runs = list(runs)
     by_key: dict[str, list[Run]] = {}
     for run in runs:
         by_key.setdefault(_config_key(run.config), []).append(run)
+    order = {id(r): i for i, r in enumerate(runs)}
     groups = []
-    for members in by_key.values():
-        members = _one_per_seed(members)
+    for members in _merge_older_runs(by_key).values():
+        # the complete config names the group; members keep their first-seen order
+        config = _shared_config(max(members, key=lambda r: len(_shared_config(r.config))).config)
+        members = _one_per_seed(sorted(members, key=lambda r: order[id(r)]))
         flats = [r.flat() for r in members]
         keys = dict.fromkeys(k for f in flats for k in f)  # ordered union
         stats = {k: _stat([f[k] for f in flats if k in f]) for k in keys}
-        config = _shared_config(members[0].config)
         groups.append(RunGroup(run_name(config), config, members, stats))
     _disambiguate(groups)
     return groups
+
+
+def _merge_older_runs(by_key: dict[str, list[Run]]) -> dict[str, list[Run]]:
+    """Move each group that lacks some of :data:`LATER_KEYS` into the one most complete group
+    that agrees with it on every other key and on the later keys it has. With none, or several
+    that disagree with each other, it stays apart: runs that cannot be matched are not guessed
+    together.
+
+    Args:
+        by_key: config key -> runs, as :func:`group_runs` builds it.
+
+    Returns:
+        The same runs, grouped; first-seen order of the groups kept.
+    """
+    configs = {key: _shared_config(members[0].config) for key, members in by_key.items()}
+
+    def fits(small: Mapping[str, Any], big: Mapping[str, Any]) -> bool:
+        """``big`` records more of the later keys and agrees with ``small`` on all it has."""
+        return (
+            len(big) > len(small)
+            and all(big.get(k) == v for k, v in small.items())
+            and all(k in LATER_KEYS for k in big if k not in small)
+        )
+
+    merged = {key: list(members) for key, members in by_key.items()}
+    for key in sorted(configs, key=lambda k: len(configs[k])):
+        homes = [other for other in merged if fits(configs[key], configs[other])]
+        tops = [h for h in homes if not any(fits(configs[h], configs[o]) for o in homes)]
+        if len(tops) == 1:
+            log.info(
+                "%s: runs without %s counted with the runs that record them",
+                by_key[key][0].path,
+                ", ".join(k for k in LATER_KEYS if k not in configs[key]),
+            )
+            merged[tops[0]].extend(merged.pop(key))
+    return dict(merged)
 
 
 def _disambiguate(groups: list[RunGroup]) -> None:

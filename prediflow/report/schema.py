@@ -40,8 +40,9 @@ LEGACY_VERSION = 1
 TOP_LEVEL_KEYS: dict[str, str] = {
     "config": (
         "what was run (every job): refiner ('none' for a predictor alone), robot_cond, agg, "
-        "predictor, seed, n, m, n_steps, param, grid_frac, data, device; pretrain.py adds "
-        "ddim_steps, train_mode, prediction; evaluate.py adds ckpt (the model file read)"
+        "predictor, predictor_latent, teacher_latent, train_mode, prediction, seed, n, m, "
+        "n_steps, param, grid_frac, data, device; pretrain.py adds ddim_steps; evaluate.py "
+        "adds ckpt (the model file read)"
     ),
     # One block per evaluated split (eval.splits / evaluate.py splits=, default val and test).
     "val": "validation-split metrics, <metric> -> float or null",

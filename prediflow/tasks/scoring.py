@@ -20,7 +20,9 @@ from prediflow.lit.heartbeat import ProgressLog
 from prediflow.models.build import (
     diffusion_prediction,
     predictor_seed,
+    predictor_width,
     robot_conditioned,
+    teacher_width,
     train_mode,
 )
 from prediflow.pipeline import PrediFlow
@@ -140,6 +142,10 @@ def run_summary(cfg: DictConfig) -> dict[str, Any]:
         # the report names SwiftDiff's training routes and the eps / v / x0 variants apart.
         "train_mode": train_mode(cfg.predictor),
         "prediction": diffusion_prediction(cfg.predictor),
+        # The networks' widths (size=cpu or size=cpu_wide): a wide run beside a narrow one is
+        # another row, not a repeat of it.
+        "predictor_latent": predictor_width(cfg.predictor),
+        "teacher_latent": teacher_width(cfg.predictor),
         "data": cfg.data.name,
         "seed": int(cfg.seed),
         # The seed the predictor was trained from; None: a cached predictor shared by every seed.

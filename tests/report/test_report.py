@@ -7,6 +7,7 @@ import io
 import json
 import logging
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -406,6 +407,46 @@ def test_readme_block_is_replaced(sweep: Path, tmp_path: Path) -> None:
         replace_block("no markers", "x")
     readme.write_text("no markers here")
     assert main([str(sweep), "--no-plot", "--readme", str(readme)]) == 2
+
+
+def test_wide_and_narrow_predictors_are_two_rows(tmp_path: Path) -> None:
+    # size=cpu_wide beside size=cpu: same refiner config and seed, other predictor widths.
+    for name, width in (("narrow", 128), ("wide", 384)):
+        cfg = {**CFG, "predictor_latent": width, "teacher_latent": width}
+        write_run(tmp_path, name, cfg, bmw(((width / 1000,) * 3,) * 4))
+    groups = {g.name: g for g in group_runs(load_runs(tmp_path))}
+    assert sorted(groups) == [
+        "SwiftDiff + PrediFlow (predictor_latent=128, teacher_latent=128)",
+        "SwiftDiff + PrediFlow (predictor_latent=384, teacher_latent=384)",
+    ]
+    wide = groups["SwiftDiff + PrediFlow (predictor_latent=384, teacher_latent=384)"]
+    assert wide.get("test/ade_best").mean == pytest.approx(0.384)
+
+
+def test_older_runs_join_the_one_group_that_records_what_they_lack(tmp_path: Path) -> None:
+    # Seed 0 written before train_mode and the widths were recorded, seed 1 after: one row of 2
+    # seeds, named from the complete config.
+    later = {"train_mode": "distill", "prediction": "x0", "predictor_latent": 128}
+    write_run(tmp_path, "s0", {**CFG, "seed": 0}, bmw(((0.1, 0.2, 0.3),) * 4))
+    write_run(tmp_path, "s1", {**CFG, "seed": 1, **later}, bmw(((0.3, 0.2, 0.3),) * 4))
+    groups = group_runs(load_runs(tmp_path))
+    assert len(groups) == 1 and sorted(groups[0].seeds) == [0, 1]
+    assert groups[0].config["predictor_latent"] == 128
+    assert groups[0].get("test/ade_best").mean == pytest.approx(0.2)
+    # With a wide run beside it, the old run could be either: it stays its own row.
+    write_run(
+        tmp_path,
+        "w1",
+        {**CFG, "seed": 1, **later, "predictor_latent": 384},
+        bmw(((0.5,) * 3,) * 4),
+    )
+    groups = group_runs(load_runs(tmp_path))
+    assert sorted(len(g.runs) for g in groups) == [1, 1, 1]
+    # A run that disagrees on a later key it does record never joins.
+    for d in ("s0", "w1"):
+        shutil.rmtree(tmp_path / d)
+    write_run(tmp_path, "v0", {**CFG, "seed": 0, "prediction": "v"}, bmw(((0.1,) * 3,) * 4))
+    assert len(group_runs(load_runs(tmp_path))) == 2
 
 
 def test_reevaluations_do_not_split_or_double_groups(tmp_path: Path) -> None:

@@ -84,6 +84,21 @@ def test_train_runs_record_how_their_predictor_was_trained() -> None:
     assert (data["train_mode"], data["prediction"]) == ("data", None)
 
 
+def test_runs_record_their_networks_widths() -> None:
+    """size=cpu and size=cpu_wide runs name their predictor's and teacher's widths, so the report
+    keeps them apart; DLow has no latent width and a student trained on data no teacher."""
+    from prediflow.tasks.scoring import run_summary
+
+    def widths(*over: str) -> tuple:
+        summary = run_summary(compose_cfg("train", ["experiment=cpu", *over]))
+        return summary["predictor_latent"], summary["teacher_latent"]
+
+    assert widths() == (128, 128)
+    assert widths("size=cpu_wide") == (384, 384)
+    assert widths("predictor=swiftdiff_data") == (128, None)
+    assert widths("predictor=dlow", "refiner=none") == (None, None)
+
+
 def test_swiftdiff_data_is_the_student_trained_on_data_with_its_own_schedule() -> None:
     from omegaconf import OmegaConf
 
