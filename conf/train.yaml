@@ -67,6 +67,11 @@ optim:
   # EMA warm-up: decay min(ema_decay, (1+t)/(ema_warmup+t)) at step t, so a short run's EMA is
   # never near the random init (0: off). Predictor stages read predictor.train.ema_warmup (10).
   ema_warmup: 10.0
+  # An EMA refiner with BatchNorm (the GCN): its running statistics are re-estimated for the
+  # EMA weights on the last this many training batches before each validation, as SWA does for
+  # averaged weights (copied from the live weights they cost the GCN ~10 % val median ADE;
+  # docs/results.md, "Stop 23"). 0: copy them.
+  bn_batches: 16
   # Training batches used to estimate alpha (the residual scale) before training.
   alpha_batches: 8
   # Multiplies the estimated alpha (1.0 = unit-variance residuals, the paper's choice); the

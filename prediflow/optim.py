@@ -1,9 +1,10 @@
-"""Learning-rate schedule: linear warm-up, then cosine annealing (the paper's recipe)."""
+"""Learning-rate schedule (linear warm-up, then cosine annealing: the paper's recipe), the EMA of
+weights and the BatchNorm statistics of an averaged network."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import torch
@@ -69,3 +70,51 @@ def ema_update(ema: nn.Module, model: nn.Module, decay: float) -> None:
         torch._foreach_lerp_(e_params, m_params, 1.0 - decay)
     for e, b in zip(ema.buffers(), model.buffers(), strict=True):
         e.copy_(b)
+
+
+def batchnorm_layers(module: nn.Module) -> list[nn.modules.batchnorm._BatchNorm]:
+    """The BatchNorm layers of ``module`` (the GCN refiner has them; the others have none)."""
+    return [m for m in module.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+
+
+@torch.no_grad()
+def reestimate_batchnorm(
+    module: nn.Module, forward: Callable[[Any], Any], inputs: Iterable[Any]
+) -> int:
+    """Recompute the BatchNorm running statistics of ``module`` for its current weights.
+
+    An EMA copy's BatchNorm buffers come from the live model (:func:`ema_update` copies them),
+    so they describe the live weights' activations, not the averaged weights'; measured on the
+    GCN refiner this cost ~10 % val median ADE (docs/results.md, "Stop 23"). As for averaged
+    weights (Izmailov et al. 2018, SWA: ``torch.optim.swa_utils.update_bn``), the statistics are
+    reset and re-estimated as the cumulative average over ``inputs``, with only the BatchNorm
+    layers in training mode (dropout stays off); every mode and momentum is restored.
+
+    Args:
+        module: the network (e.g. the EMA refiner).
+        forward: runs ``module`` on one element of ``inputs`` (its output is discarded).
+        inputs: the batches to estimate on (at least one, or nothing is changed).
+
+    Returns:
+        The number of BatchNorm layers re-estimated (0: none, or no inputs).
+    """
+    layers = batchnorm_layers(module)
+    inputs = list(inputs)
+    if not layers or not inputs:
+        return 0
+    modes = {m: m.training for m in module.modules()}
+    momenta = {layer: layer.momentum for layer in layers}
+    module.eval()
+    for layer in layers:
+        layer.reset_running_stats()
+        layer.momentum = None  # cumulative average over the batches
+        layer.train()
+    try:
+        for batch in inputs:
+            forward(batch)
+    finally:
+        for m, mode in modes.items():
+            m.train(mode)
+        for layer, momentum in momenta.items():
+            layer.momentum = momentum
+    return len(layers)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import logging
+from collections import deque
 from typing import Any
 
 import lightning as L
@@ -11,7 +12,13 @@ import torch
 from torch import Tensor, nn
 
 from prediflow.metrics.accumulator import MotionMetrics
-from prediflow.optim import ema_decay_at, ema_update, warmup_cosine_optimizer
+from prediflow.optim import (
+    batchnorm_layers,
+    ema_decay_at,
+    ema_update,
+    reestimate_batchnorm,
+    warmup_cosine_optimizer,
+)
 from prediflow.pipeline import PrediFlow
 from prediflow.residuals import coarse_draft, window_features
 
@@ -31,6 +38,11 @@ class RefinerModule(L.LightningModule):
         lr, weight_decay, warmup_frac: AdamW and the warm-up + cosine schedule.
         ema_decay: EMA of the refiner weights used for validation/test (``None``: off).
         ema_warmup: EMA warm-up constant (:func:`~prediflow.optim.ema_decay_at`; 0: off).
+        bn_batches: an EMA refiner with BatchNorm (the GCN) gets its running statistics
+            re-estimated for the EMA weights on the last this many training batches before each
+            validation (:func:`~prediflow.optim.reestimate_batchnorm`), so validation, the best
+            checkpoint and the exported model use statistics of the weights they hold. 0: off
+            (the statistics copied from the live model).
         val_n, val_m, agg: sampling for the per-epoch validation metrics.
         fps, horizons: for horizon errors in validation.
         hparams: the resolved run config, saved into checkpoints.
@@ -44,6 +56,7 @@ class RefinerModule(L.LightningModule):
         warmup_frac: float = 0.1,
         ema_decay: float | None = None,
         ema_warmup: float = 10.0,
+        bn_batches: int = 16,
         val_n: int = 10,
         val_m: int = 2,
         agg: str = "mean",
@@ -62,6 +75,12 @@ class RefinerModule(L.LightningModule):
         self.ema: nn.Module | None = copy.deepcopy(model.refiner) if ema_decay else None
         if self.ema is not None:
             self.ema.requires_grad_(False)
+        if bn_batches < 0:
+            raise ValueError(f"bn_batches must be >= 0, got {bn_batches}")
+        keep = bn_batches if self.ema is not None and batchnorm_layers(self.ema) else 0
+        # The refiner inputs of the last training batches (they do not depend on its weights).
+        self._bn_inputs: deque[tuple[Tensor, ...]] = deque(maxlen=max(keep, 1))
+        self._keep_bn_inputs = keep > 0
         self.val_metrics = MotionMetrics(fps=fps, horizons_s=tuple(horizons))
         self.save_hyperparameters({"cfg": hparams or {}}, ignore=["model"])
 
@@ -98,6 +117,8 @@ class RefinerModule(L.LightningModule):
         f = window_features(self.model, batch)
         draft = coarse_draft(self.model, f["cond_h"])  # (B, L, 3J)
         loss = self.model.refiner.loss(f["y"], draft, f["cond_h"], f["cond_r"])
+        if self._keep_bn_inputs:
+            self._bn_inputs.append((f["y"], draft, f["cond_h"], f["cond_r"]))
         if not torch.isfinite(loss):
             raise FloatingPointError(
                 f"non-finite training loss {loss.item()} at step {self.global_step}"
@@ -127,6 +148,11 @@ class RefinerModule(L.LightningModule):
             self.warmup_frac,
             self.trainer.estimated_stepping_batches,
         )
+
+    def on_validation_epoch_start(self) -> None:
+        if self.ema is not None and self._keep_bn_inputs and self._bn_inputs:
+            ema = self.ema
+            reestimate_batchnorm(ema, lambda x: ema.loss(*x), self._bn_inputs)
 
     def validation_step(self, batch: dict[str, Tensor], batch_idx: int) -> None:
         model = self.eval_model()

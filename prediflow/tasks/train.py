@@ -138,6 +138,7 @@ def build_module(cfg: DictConfig, model: PrediFlow, dm: Any) -> RefinerModule:
         warmup_frac=float(cfg.optim.warmup_frac),
         ema_decay=cfg.optim.ema_decay,
         ema_warmup=float(cfg.optim.get("ema_warmup", 10.0)),
+        bn_batches=int(cfg.optim.get("bn_batches", 16)),
         val_n=int(cfg.eval.val_n),
         val_m=int(cfg.eval.val_m),
         agg=str(cfg.agg),

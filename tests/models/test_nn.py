@@ -148,3 +148,72 @@ def test_ema_warmup_forgets_the_init_after_one_step() -> None:
             assert gap > 0.99  # without warm-up the EMA is still the init
         else:
             assert gap == pytest.approx(0.1, rel=1e-4) and gap < bound
+
+
+def test_reestimate_batchnorm_gives_the_cumulative_statistics_and_restores_modes() -> None:
+    from prediflow.optim import reestimate_batchnorm
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(
+        torch.nn.Linear(3, 4), torch.nn.BatchNorm1d(4), torch.nn.Dropout(0.5)
+    )
+    net.train()
+    net[1].momentum = 0.3
+    batches = [torch.randn(8, 3) * (i + 1) for i in range(3)]
+    assert reestimate_batchnorm(net, net, batches) == 1
+    with torch.no_grad():
+        acts = [net[0](b) for b in batches]
+    # equal batch sizes: the cumulative average of the batch means and unbiased variances
+    torch.testing.assert_close(net[1].running_mean, torch.cat(acts).mean(0))
+    torch.testing.assert_close(net[1].running_var, torch.stack([a.var(0) for a in acts]).mean(0))
+    assert net.training and net[2].training and net[1].momentum == 0.3
+    # dropout was off while the statistics were taken: the same batches give the same numbers
+    again = torch.nn.Sequential(*[copy.deepcopy(m) for m in net])
+    reestimate_batchnorm(again, again, batches)
+    torch.testing.assert_close(again[1].running_var, net[1].running_var)
+    assert reestimate_batchnorm(torch.nn.Linear(3, 3), lambda x: x, batches) == 0
+    assert reestimate_batchnorm(net, net, []) == 0
+
+
+def test_the_gcn_refiners_ema_validates_with_statistics_of_its_own_weights(tmp_path) -> None:
+    """An EMA GCN refiner (BatchNorm) gets its running statistics re-estimated for the EMA
+    weights before validation, on the last training batches' refiner inputs."""
+    from hydra.utils import instantiate
+
+    from prediflow.lit.refiner_module import RefinerModule
+    from prediflow.models.build import build_predictor_net, build_refiner_net, dims_of
+    from prediflow.models.predictors.base import FrozenPredictor
+    from prediflow.pipeline import PrediFlow
+    from prediflow.tasks.common import setup_data
+    from tests.helpers import compose_cfg, tiny_overrides
+
+    cfg = compose_cfg("train", [*tiny_overrides(tmp_path, tmp_path / "cache"), "refiner=gcn"])
+    dm = setup_data(cfg)
+    dims = dims_of(dm)
+    net = build_refiner_net(cfg.refiner, dims, robot_cond=True)
+    predictor = FrozenPredictor(build_predictor_net(cfg.predictor, dims))
+    model = PrediFlow(predictor, net, dims.t_obs, dims.t_pred, dims.n_dct, True)
+    module = RefinerModule(model, lr=1e-2, ema_decay=0.5, bn_batches=2, val_n=2, val_m=2)
+    module.set_alpha(1.0)
+    trainer = instantiate(
+        cfg.trainer, logger=False, max_steps=3, limit_val_batches=0, enable_checkpointing=False
+    )
+    trainer.fit(module, datamodule=dm)
+    assert len(module._bn_inputs) == 2  # the last two batches
+    first = next(m for m in module.ema.modules() if isinstance(m, torch.nn.BatchNorm1d))
+    live = next(m for m in net.modules() if isinstance(m, torch.nn.BatchNorm1d))
+    torch.testing.assert_close(first.running_mean, live.running_mean)  # copied by ema_update
+    seen: list[torch.Tensor] = []
+    probe = copy.deepcopy(module.ema).eval()
+    bn = next(m for m in probe.modules() if isinstance(m, torch.nn.BatchNorm1d))
+    bn.register_forward_pre_hook(lambda _m, args: seen.append(args[0].detach().clone()))
+    with torch.no_grad():
+        for inputs in module._bn_inputs:
+            probe.loss(*inputs)
+    module.on_validation_epoch_start()
+    # the first BatchNorm's input does not depend on any BatchNorm statistics
+    want = torch.stack([x.mean(0) for x in seen]).mean(0)
+    torch.testing.assert_close(first.running_mean, want)
+    assert not torch.allclose(first.running_mean, live.running_mean)
+    with pytest.raises(ValueError, match="bn_batches"):
+        RefinerModule(model, ema_decay=0.5, bn_batches=-1)

@@ -27,6 +27,7 @@ optim:
   warmup_frac: 0.05
   ema_decay: 0.99
   ema_warmup: 10.0
+  bn_batches: 16
   alpha_batches: 8
   alpha_scale: 1.0
 deploy:

@@ -15,6 +15,7 @@ optim:
   warmup_frac: 0.1
   ema_decay: null
   ema_warmup: 10.0
+  bn_batches: 16
   alpha_batches: 8
   alpha_scale: 1.0
 deploy:
