@@ -350,6 +350,21 @@ def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
     return groups
 
 
+def configs_match(a: Mapping[str, Any], b: Mapping[str, Any], ignore: Iterable[str] = ()) -> bool:
+    """Whether two run configs name the same experiment, apart from the keys in ``ignore``.
+
+    A key of :data:`LATER_KEYS` that one config lacks (a run older than the key) is not a
+    difference; every other key must be equal (absent equals absent).
+    """
+    skip = set(ignore)
+    for key in set(a) | set(b):
+        if key in skip or (key in LATER_KEYS and (key not in a or key not in b)):
+            continue
+        if a.get(key) != b.get(key):
+            return False
+    return True
+
+
 def _merge_older_runs(by_key: dict[str, list[Run]]) -> dict[str, list[Run]]:
     """Move each group that lacks some of :data:`LATER_KEYS` into the one most complete group
     that agrees with it on every other key and on the later keys it has. With none, or several

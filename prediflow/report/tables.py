@@ -55,7 +55,7 @@ from prediflow.report.cells import (
     join_notes,
     units_note,
 )
-from prediflow.report.runs import RunGroup, Stat, predictor_name
+from prediflow.report.runs import RunGroup, Stat, configs_match, predictor_name
 from prediflow.report.selection import (
     bmw_metrics,
     config_value,
@@ -317,15 +317,14 @@ def table_aggregation(groups: Sequence[RunGroup], split: str = "test") -> Item:
     title = "Table III: residual aggregation strategies"
     flows = [g for g in groups if refiner_of(g) == "flow"]
 
-    def rest(g: RunGroup) -> dict:
-        return {k: v for k, v in g.config.items() if k != "agg"}
-
     pairs = []
     for g_all in flows:
         if str(config_value(g_all, "agg")) != "all":
             continue
         for g_mean in flows:
-            if str(config_value(g_mean, "agg", "mean")) == "mean" and rest(g_mean) == rest(g_all):
+            if str(config_value(g_mean, "agg", "mean")) == "mean" and configs_match(
+                g_mean.config, g_all.config, ignore=("agg",)
+            ):
                 pairs.append((g_all, g_mean))
     if not pairs:
         return Omitted(

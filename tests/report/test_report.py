@@ -449,6 +449,33 @@ def test_older_runs_join_the_one_group_that_records_what_they_lack(tmp_path: Pat
     assert len(group_runs(load_runs(tmp_path))) == 2
 
 
+def test_table_iii_pairs_an_older_agg_all_run_with_a_group_that_records_more(
+    tmp_path: Path,
+) -> None:
+    # The agg=mean row merges seed 0 (older) with seed 1 (records train_mode and prediction);
+    # the agg=all re-evaluation of seed 0 is older too, and still its Table III partner.
+    later = {"train_mode": "distill", "prediction": "x0"}
+    write_run(tmp_path, "s0", {**CFG, "seed": 0}, bmw(((0.15, 0.2, 0.3),) * 4))
+    write_run(tmp_path, "s1", {**CFG, "seed": 1, **later}, bmw(((0.17, 0.2, 0.3),) * 4))
+    write_run(tmp_path, "all", {**CFG, "agg": "all"}, bmw(((0.12, 0.2, 0.4),) * 4))
+    items = {i.key: i for i in build_tables(group_runs(load_runs(tmp_path)))}
+    agg = items["aggregation"]
+    assert [r.label for r in agg.rows] == [
+        "SwiftDiff + PrediFlow (agg=all)",
+        "SwiftDiff + PrediFlow",
+    ]
+    mean_row = agg.rows[1].cells[1].values[0]
+    assert (mean_row.mean, mean_row.n) == (pytest.approx(0.16), 2)  # both seeds
+    # a key both record and disagree on still tells runs apart
+    from prediflow.report.runs import configs_match
+
+    assert configs_match({**CFG, **later}, CFG) and not configs_match(
+        {**CFG, "prediction": "v"}, {**CFG, "prediction": "x0"}
+    )
+    assert configs_match(CFG, {**CFG, "agg": "all"}, ignore=("agg",))
+    assert not configs_match(CFG, {**CFG, "n_steps": 8}, ignore=("agg",))
+
+
 def test_reevaluations_do_not_split_or_double_groups(tmp_path: Path) -> None:
     from prediflow.report.runs import group_runs, load_runs
 
