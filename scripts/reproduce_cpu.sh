@@ -34,7 +34,11 @@ $PY evaluate.py "ckpt='$CKPT'" n_steps=8 agg=all "splits=[test]" \
 # are trained here; SwiftDiff on data below, with its timing run.
 $PY pretrain.py -m experiment=cpu mode=eval predictor=transfusion,swiftdiff \
   hydra.sweep.dir=$OUT/predictors
-$PY pretrain.py -m experiment=cpu predictor=humanmac,dlow hydra.sweep.dir=$OUT/predictors_trained
+# HumanMAC stops on its val median: on its val sample mean the rule stopped it at its floor
+# (384 steps) with every val number still falling (docs/results.md, "Stop 23"). DLow does not
+# read predictor_plateau_stop.
+$PY pretrain.py -m experiment=cpu predictor=humanmac,dlow predictor_plateau_stop.monitor=val/ade_median \
+  hydra.sweep.dir=$OUT/predictors_trained
 # The 100-step teacher (same weights, 100 DDIM steps) for SwiftDiff's speed-up, on 40 windows.
 $PY pretrain.py experiment=cpu mode=eval predictor=transfusion eval_ddim_steps=100 \
   data.max_eval_windows=40 hydra.run.dir=$OUT/predictors/transfusion_ddim100

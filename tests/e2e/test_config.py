@@ -139,6 +139,25 @@ def test_cpu_recipe_stops_each_predictor_stage_on_its_own_metric() -> None:
     assert set(monitors.values()) == {"val/ade_mean"}, monitors
 
 
+def test_reproduce_cpu_stops_humanmac_on_its_val_median_and_leaves_dlow_alone() -> None:
+    """The zoo line of scripts/reproduce_cpu.sh stops HumanMAC on its val median (docs/results.md
+    "Stop 23"); the same override leaves DLow's config (fixed epochs) as it is."""
+    from omegaconf import OmegaConf
+
+    script = (CONF.parent / "scripts" / "reproduce_cpu.sh").read_text().replace("\\\n", " ")
+    line = next(ln for ln in script.splitlines() if "predictor=humanmac,dlow" in ln)
+    override = "predictor_plateau_stop.monitor=val/ade_median"
+    assert override in line.split()
+    human = compose_cfg("pretrain", ["experiment=cpu", "predictor=humanmac", override])
+    assert human.predictor.train.plateau.monitor == "val/ade_median"
+
+    def dlow(*over: str) -> dict:
+        cfg = compose_cfg("pretrain", ["experiment=cpu", "predictor=dlow", *over])
+        return OmegaConf.to_container(cfg.predictor, resolve=True)
+
+    assert dlow(override) == dlow()
+
+
 def test_size_cpu_wide_widens_only_the_predictor() -> None:
     """size=cpu_wide is size=cpu with the latent-384 predictor of docs/results.md "Stop 22",
     spelt as those overrides were, so the models cached by the study's runs are the ones reused."""
