@@ -410,7 +410,11 @@ def _disambiguate(groups: list[RunGroup]) -> None:
             continue
         keys = sorted({k for g in same for k in g.config})
         differing = [
-            k for k in keys if len({json.dumps(g.config.get(k), default=str) for g in same}) > 1
+            k
+            for k in keys
+            if len({json.dumps(g.config.get(k), default=str) for g in same}) > 1
+            # a later-recorded key that some run lacks names no difference (LATER_KEYS)
+            and not (k in LATER_KEYS and any(k not in g.config for g in same))
         ]
         for g in same:
             tag = ", ".join(f"{k}={g.config.get(k)}" for k in differing)

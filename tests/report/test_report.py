@@ -449,6 +449,21 @@ def test_older_runs_join_the_one_group_that_records_what_they_lack(tmp_path: Pat
     assert len(group_runs(load_runs(tmp_path))) == 2
 
 
+def test_row_names_do_not_list_keys_an_older_run_lacks() -> None:
+    from prediflow.report.runs import RunGroup, _disambiguate
+
+    later = {"train_mode": "distill", "prediction": "x0", "predictor_latent": 128}
+    groups = [
+        RunGroup("PrediFlow (agg=all)", {**CFG, "agg": "all", **later}, []),
+        RunGroup("PrediFlow (agg=all)", {**CFG, "agg": "all", "n_steps": 8}, []),
+    ]
+    _disambiguate(groups)
+    assert [g.name for g in groups] == [
+        "PrediFlow (agg=all) (n_steps=1)",
+        "PrediFlow (agg=all) (n_steps=8)",
+    ]
+
+
 def test_table_iii_pairs_an_older_agg_all_run_with_a_group_that_records_more(
     tmp_path: Path,
 ) -> None:
