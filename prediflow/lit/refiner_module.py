@@ -77,10 +77,11 @@ class RefinerModule(L.LightningModule):
             self.ema.requires_grad_(False)
         if bn_batches < 0:
             raise ValueError(f"bn_batches must be >= 0, got {bn_batches}")
-        keep = bn_batches if self.ema is not None and batchnorm_layers(self.ema) else 0
-        # The refiner inputs of the last training batches (they do not depend on its weights).
-        self._bn_inputs: deque[tuple[Tensor, ...]] = deque(maxlen=max(keep, 1))
-        self._keep_bn_inputs = keep > 0
+        # The refiner inputs of the last training batches (they do not depend on its weights);
+        # None: nothing to re-estimate (no EMA, no BatchNorm, or bn_batches=0).
+        self._bn_inputs: deque[tuple[Tensor, ...]] | None = None
+        if bn_batches and self.ema is not None and batchnorm_layers(self.ema):
+            self._bn_inputs = deque(maxlen=bn_batches)
         self.val_metrics = MotionMetrics(fps=fps, horizons_s=tuple(horizons))
         self.save_hyperparameters({"cfg": hparams or {}}, ignore=["model"])
 
@@ -117,7 +118,7 @@ class RefinerModule(L.LightningModule):
         f = window_features(self.model, batch)
         draft = coarse_draft(self.model, f["cond_h"])  # (B, L, 3J)
         loss = self.model.refiner.loss(f["y"], draft, f["cond_h"], f["cond_r"])
-        if self._keep_bn_inputs:
+        if self._bn_inputs is not None:
             self._bn_inputs.append((f["y"], draft, f["cond_h"], f["cond_r"]))
         if not torch.isfinite(loss):
             raise FloatingPointError(
@@ -150,7 +151,7 @@ class RefinerModule(L.LightningModule):
         )
 
     def on_validation_epoch_start(self) -> None:
-        if self.ema is not None and self._keep_bn_inputs and self._bn_inputs:
+        if self.ema is not None and self._bn_inputs:
             ema = self.ema
             reestimate_batchnorm(ema, lambda x: ema.loss(*x), self._bn_inputs)
 

@@ -339,8 +339,9 @@ def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
     order = {id(r): i for i, r in enumerate(runs)}
     groups = []
     for members in _merge_older_runs(by_key).values():
-        # the complete config names the group; members keep their first-seen order
-        config = _shared_config(max(members, key=lambda r: len(_shared_config(r.config))).config)
+        # The first run is the home group's, whose config is the most complete: it names the
+        # group. Members then keep their first-seen order.
+        config = _shared_config(members[0].config)
         members = _one_per_seed(sorted(members, key=lambda r: order[id(r)]))
         flats = [r.flat() for r in members]
         keys = dict.fromkeys(k for f in flats for k in f)  # ordered union
@@ -375,17 +376,14 @@ def _merge_older_runs(by_key: dict[str, list[Run]]) -> dict[str, list[Run]]:
         by_key: config key -> runs, as :func:`group_runs` builds it.
 
     Returns:
-        The same runs, grouped; first-seen order of the groups kept.
+        The same runs, grouped; first-seen order of the groups kept. Each list starts with its
+        home group's runs (the most complete config); the runs moved in follow.
     """
     configs = {key: _shared_config(members[0].config) for key, members in by_key.items()}
 
     def fits(small: Mapping[str, Any], big: Mapping[str, Any]) -> bool:
         """``big`` records more of the later keys and agrees with ``small`` on all it has."""
-        return (
-            len(big) > len(small)
-            and all(big.get(k) == v for k, v in small.items())
-            and all(k in LATER_KEYS for k in big if k not in small)
-        )
+        return small.keys() < big.keys() and configs_match(small, big)
 
     merged = {key: list(members) for key, members in by_key.items()}
     for key in sorted(configs, key=lambda k: len(configs[k])):
